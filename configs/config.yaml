@@ -1,0 +1,24 @@
+# Evaluation config (evaluate.py). Override on the command line, e.g.
+#   python evaluate.py agent=random split=val episodes=100 output_dir=outputs/eval/my_run
+defaults:
+  - agent: expert
+  - env: default
+  - _self_
+
+# Which benchmark split to run: train | val | test.
+split: val
+# Run the first N episodes of the split, in its canonical order.
+episodes: 100
+# Global seed; agents with randomness derive their per-episode seeds from it.
+seed: 0
+# episodes.jsonl and summary.json go here; rerunning with the same dir resumes.
+output_dir: outputs/eval/${agent.name}_${split}
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/hydra/${now:%Y-%m-%d}/${now:%H-%M-%S}
+  sweep:
+    dir: outputs/hydra/multirun/${now:%Y-%m-%d}/${now:%H-%M-%S}
+    subdir: ${hydra.job.num}

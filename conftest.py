@@ -1,0 +1,1 @@
+"""Repository-root conftest: puts the repository root on sys.path for tests."""

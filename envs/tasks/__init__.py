@@ -1,0 +1,6 @@
+"""RoomR tasks and the canonical train/val/test splits."""
+
+from envs.tasks.generate import EPISODES_PER_SCENE, Task, make_task
+from envs.tasks.splits import SPLITS, TaskKey, scene_seeds, split_tasks
+
+__all__ = ["EPISODES_PER_SCENE", "SPLITS", "Task", "TaskKey", "make_task", "scene_seeds", "split_tasks"]

@@ -1,0 +1,299 @@
+"""Evaluate an agent on a benchmark split and write its RoomR metrics.
+
+Usage::
+
+    python evaluate.py agent=expert split=val episodes=100 output_dir=outputs/eval/expert_val
+
+Writes ``output_dir/episodes.jsonl`` (one record per episode) and
+``output_dir/summary.json`` (``{"episodes": N, "metrics": {name: {"mean": m,
+"ci68": h}}}``, rewritten after every episode), then prints the table.
+Rerunning with the same ``output_dir`` resumes: finished episodes are skipped.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Callable, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import hydra
+from omegaconf import DictConfig, OmegaConf
+
+from mass_rl.evaluation import (
+    EpisodeStore,
+    evaluate,
+    format_table,
+    metric_names,
+    summarize,
+    to_jsonable,
+    write_json_atomic,
+)
+
+__all__ = ["AGENTS", "SPLITS", "AgentSpec", "ConfigError", "episode_seed", "run", "validate_config"]
+
+SPLITS: tuple[str, ...] = ("train", "val", "test")
+
+
+class ConfigError(ValueError):
+    """An invalid evaluation config; ``main`` turns it into a clean exit."""
+
+
+@dataclass(frozen=True)
+class AgentSpec:
+    """How to build one agent kind.
+
+    Args:
+        build: ``build(sim, task, key, agent_cfg) -> agent``, called once per
+            episode.
+        privileged: whether the agent reads ground-truth simulator state (the
+            simulator is then built with ``privileged=True``).
+    """
+
+    build: Callable[[Any, Any, Any, DictConfig], Any]
+    privileged: bool = False
+
+
+def episode_seed(seed: int, episode_id: str) -> int:
+    """A per-episode seed: ``seed`` plus a stable (process-independent) hash of the id.
+
+    Args:
+        seed: the base seed from the config.
+        episode_id: the task key id, e.g. ``"val/kitchen/0/3"``.
+
+    Returns:
+        An integer in ``[0, 2**32)``.
+
+    Examples:
+        >>> episode_seed(0, "val/kitchen/0/3") == episode_seed(0, "val/kitchen/0/3")
+        True
+        >>> episode_seed(0, "val/kitchen/0/3") != episode_seed(1, "val/kitchen/0/3")
+        True
+    """
+    digest = hashlib.sha256(episode_id.encode("utf-8")).digest()
+    return (int(seed) + int.from_bytes(digest[:4], "little")) % 2**32
+
+
+def _build_expert(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
+    from envs.expert import GreedyExpert
+
+    return GreedyExpert(sim)
+
+
+def _build_random(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
+    from envs.agents import RandomAgent
+
+    return RandomAgent(num_actions=len(sim.action_names), seed=episode_seed(agent_cfg.seed, key.id))
+
+
+#: Agent name (``configs/agent/<name>.yaml``'s ``name``) -> how to build it.
+AGENTS: dict[str, AgentSpec] = {
+    "expert": AgentSpec(_build_expert, privileged=True),
+    "random": AgentSpec(_build_random),
+}
+
+
+def _positive_int(value: Any, name: str) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ConfigError(f"{name} must be an integer, got {value!r}")
+    if value < 1:
+        raise ConfigError(f"{name} must be >= 1, got {value}")
+    return value
+
+
+def _validate_split(cfg: DictConfig) -> None:
+    if cfg.split not in SPLITS:
+        raise ConfigError(f"split={cfg.split!r} is not a split; choose one of {', '.join(SPLITS)}")
+
+
+def validate_config(
+    cfg: DictConfig, available: int, *, agents: Mapping[str, AgentSpec] | None = None
+) -> None:
+    """Check an evaluation config before anything runs.
+
+    Args:
+        cfg: the composed config (``configs/config.yaml``).
+        available: how many episodes the chosen split has.
+        agents: keyword-only; the agent registry (default :data:`AGENTS`).
+
+    Raises:
+        ConfigError: (a ``ValueError``) naming the bad key and the valid
+            choices: an unknown split or agent, ``episodes`` outside
+            ``1..available``, an empty ``output_dir``, or a non-positive
+            image size or step budget.
+
+    Examples:
+        >>> cfg = OmegaConf.create({"split": "val", "episodes": 0, "agent": {"name": "expert"}})
+        >>> validate_config(cfg, available=20)  # doctest: +ELLIPSIS
+        Traceback (most recent call last):
+        ...
+        evaluate.ConfigError: episodes=0 is out of range: split 'val' has 20 episodes; ...
+    """
+    agents = AGENTS if agents is None else agents
+    _validate_split(cfg)
+    name = cfg.agent.name
+    if name not in agents:
+        raise ConfigError(f"unknown agent {name!r}; valid agents: {', '.join(sorted(agents))}")
+    episodes = cfg.episodes
+    if isinstance(episodes, bool) or not isinstance(episodes, int):
+        raise ConfigError(f"episodes must be an integer, got {episodes!r}")
+    if not 1 <= episodes <= available:
+        raise ConfigError(
+            f"episodes={episodes} is out of range: split {cfg.split!r} has {available} "
+            f"episodes; use 1 <= episodes <= {available}"
+        )
+    if "output_dir" in cfg and not str(cfg.output_dir).strip():
+        raise ConfigError("output_dir must not be empty")
+    if "env" in cfg:
+        env = cfg.env
+        for key in ("width", "height", "max_steps_walkthrough", "max_steps_unshuffle"):
+            _positive_int(env[key], f"env.{key}")
+        if not 0 < float(env.fov_deg) < 180:
+            raise ConfigError(f"env.fov_deg must be in (0, 180), got {env.fov_deg}")
+
+
+def _check_resumable(
+    store: EpisodeStore, *, split: str, agent_config: Any, env_config: Any
+) -> None:
+    """Refuse to mix episodes of another configuration into one output_dir."""
+    want = {"split": split, "agent": to_jsonable(agent_config), "env": to_jsonable(env_config)}
+    for record in store.records():
+        for field, value in want.items():
+            if record.get(field) != value:
+                raise ConfigError(
+                    f"{store.path} already holds episodes with {field}={record.get(field)!r}, "
+                    f"but this run has {field}={value!r}; use another output_dir "
+                    "(or delete that one) to start afresh"
+                )
+
+
+def run(
+    cfg: DictConfig,
+    *,
+    split_tasks: Callable[[str], Sequence[Any]] | None = None,
+    make_sim: Callable[..., Any] | None = None,
+    agents: Mapping[str, AgentSpec] | None = None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """Run (or resume) an evaluation described by ``cfg``.
+
+    Args:
+        cfg: the composed config.
+        split_tasks: keyword-only; ``split -> task keys`` (default
+            ``envs.split_tasks``).
+        make_sim: keyword-only; builds the simulator from keyword arguments
+            (default ``envs.RearrangeSim``).
+        agents: keyword-only; the agent registry (default :data:`AGENTS`).
+        progress: keyword-only; show a progress bar.
+
+    Returns:
+        The summary written to ``output_dir/summary.json``.
+
+    Raises:
+        ConfigError: for an invalid config, or an ``output_dir`` holding
+            episodes of another configuration.
+    """
+    agents = AGENTS if agents is None else agents
+    _validate_split(cfg)
+    if split_tasks is None or make_sim is None:
+        import envs
+
+        split_tasks = split_tasks or envs.split_tasks
+        make_sim = make_sim or envs.RearrangeSim
+    all_keys = list(split_tasks(cfg.split))
+    validate_config(cfg, len(all_keys), agents=agents)
+    keys = all_keys[: cfg.episodes]
+    key_ids = [key.id for key in keys]
+    spec = agents[cfg.agent.name]
+    agent_config = OmegaConf.to_container(cfg.agent, resolve=True)
+    env_config = OmegaConf.to_container(cfg.env, resolve=True)
+
+    out = Path(cfg.output_dir)
+    store = EpisodeStore(out / "episodes.jsonl")
+    _check_resumable(store, split=cfg.split, agent_config=agent_config, env_config=env_config)
+    resumed = len(set(key_ids) & store.done_ids())
+    beyond = len(store) - resumed
+    print(
+        f"evaluate: agent {cfg.agent.name!r} on {len(keys)} of {len(all_keys)} {cfg.split!r} "
+        f"episodes -> {out}",
+        flush=True,
+    )
+    if resumed:
+        print(
+            f"evaluate: resuming: {resumed} of {len(keys)} episodes already in "
+            f"{store.path}, skipping them; {len(keys) - resumed} to run",
+            flush=True,
+        )
+    if beyond:
+        print(
+            f"evaluate: note: {store.path} holds {beyond} more episodes beyond these "
+            f"{len(keys)}; they are kept but left out of the summary",
+            flush=True,
+        )
+
+    summary_path = out / "summary.json"
+
+    def current_summary() -> dict[str, Any]:
+        by_id = {r["id"]: r for r in store.records()}
+        records = [by_id[i] for i in key_ids if i in by_id]
+        return summarize(records, metric_names(records))
+
+    def write_summary(_record: dict | None = None) -> None:
+        write_json_atomic(summary_path, current_summary())
+
+    write_summary()  # consistent with episodes.jsonl even before the first episode ends
+
+    env = cfg.env
+    wt, un = int(env.max_steps_walkthrough), int(env.max_steps_unshuffle)
+    sim = make_sim(
+        width=int(env.width),
+        height=int(env.height),
+        fov_deg=float(env.fov_deg),
+        max_steps=(wt, un),
+        privileged=spec.privileged,
+    )
+
+    def agent_factory(sim: Any, task: Any, *, key: Any) -> Any:
+        return spec.build(sim, task, key, cfg.agent)
+
+    try:
+        evaluate(
+            sim=sim,
+            agent_factory=agent_factory,
+            task_keys=keys,
+            store=store,
+            agent_config=agent_config,
+            progress=progress,
+            extra_fields={"env": env_config},
+            on_record=write_summary,
+            # A safety net against a simulator that never ends an episode.
+            step_limit=2 * (wt + un) + 16,
+        )
+    finally:
+        close = getattr(sim, "close", None)
+        if callable(close):
+            close()
+
+    summary = current_summary()
+    write_json_atomic(summary_path, summary)
+    print(format_table(summary), flush=True)
+    print(
+        f"evaluate: {summary['episodes']} episodes ({resumed} resumed, "
+        f"{summary['episodes'] - resumed} run now); wrote {store.path} and {summary_path}",
+        flush=True,
+    )
+    return summary
+
+
+@hydra.main(version_base="1.3", config_path="configs", config_name="config")
+def main(cfg: DictConfig) -> None:
+    """Hydra entry point; see the module docstring."""
+    try:
+        run(cfg)
+    except ConfigError as err:
+        raise SystemExit(f"evaluate.py: error: {err}") from None
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,248 @@
+"""Run agents on benchmark episodes and record one flat record per episode.
+
+The simulator and agent are duck-typed (this module imports nothing from
+``envs``):
+
+- ``sim.reset(task) -> obs``; ``sim.step(action) -> (obs, reward, done, info)``
+  where ``done`` ends the whole episode (walkthrough and unshuffle);
+  ``sim.episode_metrics() -> dict[str, float]``;
+  ``sim.steps_per_phase -> (walkthrough_steps, unshuffle_steps)``.
+- ``agent.reset(obs)`` at the start of an episode, ``agent.act(obs) -> action``
+  at each step.
+- A task key has ``id``, ``split``, ``room_type``, ``scene_index``,
+  ``scene_seed``, ``episode_index`` and ``make() -> task``.
+"""
+
+from __future__ import annotations
+
+import inspect
+import time
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
+
+from tqdm.auto import tqdm
+
+from mass_rl.evaluation.records import EpisodeStore
+
+__all__ = ["RECORD_KEYS", "evaluate", "metric_names", "run_episode"]
+
+# Fields the runner writes itself.
+_RUNNER_KEYS: tuple[str, ...] = (
+    "id",
+    "split",
+    "scene",
+    "room_type",
+    "scene_index",
+    "scene_seed",
+    "episode",
+    "agent",
+)
+
+#: Bookkeeping fields of a record (the runner's, plus ``env`` that
+#: ``evaluate.py`` adds); every other numeric field is a metric.
+RECORD_KEYS: tuple[str, ...] = (*_RUNNER_KEYS, "env")
+
+_STEP_KEYS = ("steps_walkthrough", "steps_unshuffle", "wall_s")
+
+
+def run_episode(sim: Any, agent: Any, task: Any, *, step_limit: int | None = None) -> dict:
+    """Run one two-phase episode to its end.
+
+    Args:
+        sim: the simulator (see the module docstring for the protocol).
+        agent: the agent, already built for this episode.
+        task: the task to reset the simulator with.
+        step_limit: keyword-only; a safety net: raise if the simulator has not
+            ended the episode after this many ``step`` calls. ``None``: no limit.
+
+    Returns:
+        Every metric of ``sim.episode_metrics()``, plus ``steps_walkthrough``,
+        ``steps_unshuffle`` (from ``sim.steps_per_phase``) and ``wall_s`` (the
+        wall-clock seconds from ``reset`` to the end of the episode).
+
+    Raises:
+        RuntimeError: if ``step_limit`` is exceeded.
+        ValueError: if a metric name clashes with a record field.
+
+    Examples:
+        >>> record = run_episode(sim, agent, task)  # doctest: +SKIP
+        >>> record["prop_fixed_strict"], record["steps_unshuffle"]  # doctest: +SKIP
+        (1.0, 212)
+    """
+    start = time.perf_counter()
+    obs = sim.reset(task)
+    agent.reset(obs)
+    calls = 0
+    done = False
+    while not done:
+        if step_limit is not None and calls >= step_limit:
+            raise RuntimeError(
+                f"the episode did not end after {step_limit} steps (steps per phase: "
+                f"{tuple(sim.steps_per_phase)}); is the simulator's step limit set?"
+            )
+        action = agent.act(obs)
+        obs, _reward, done, _info = sim.step(action)
+        calls += 1
+    wall_s = time.perf_counter() - start
+
+    metrics = dict(sim.episode_metrics())
+    clash = sorted(set(metrics) & {*RECORD_KEYS, *_STEP_KEYS})
+    if clash:
+        raise ValueError(f"episode metrics {clash} clash with record fields; rename them")
+    steps_walkthrough, steps_unshuffle = sim.steps_per_phase
+    return {
+        **metrics,
+        "steps_walkthrough": int(steps_walkthrough),
+        "steps_unshuffle": int(steps_unshuffle),
+        "wall_s": float(wall_s),
+    }
+
+
+def _takes_key(factory: Callable[..., Any]) -> bool:
+    try:
+        params = inspect.signature(factory).parameters.values()
+    except (TypeError, ValueError):
+        return False
+    return any(
+        p.kind is inspect.Parameter.VAR_KEYWORD
+        or (p.name == "key" and p.kind is not inspect.Parameter.POSITIONAL_ONLY)
+        for p in params
+    )
+
+
+def evaluate(
+    *,
+    sim: Any,
+    agent_factory: Callable[..., Any],
+    task_keys: Sequence[Any],
+    store: EpisodeStore,
+    agent_config: Mapping[str, Any],
+    progress: bool = True,
+    extra_fields: Mapping[str, Any] | None = None,
+    on_record: Callable[[dict], None] | None = None,
+    step_limit: int | None = None,
+) -> list[dict]:
+    """Run every task not yet in ``store``, appending one record per episode.
+
+    Episodes whose id is already in the store are skipped, so calling this
+    again after a crash (or with more task keys) resumes where it stopped; no
+    episode is lost or duplicated. Each record holds ``id``, ``split``,
+    ``scene`` (``"<room_type>/<scene_index>"``), ``room_type``,
+    ``scene_index``, ``scene_seed``, ``episode``, ``agent`` (the agent config),
+    every metric the simulator reports, ``steps_walkthrough``,
+    ``steps_unshuffle`` and ``wall_s``.
+
+    Args:
+        sim: the simulator, reused across episodes.
+        agent_factory: ``agent_factory(sim, task) -> agent``, called once per
+            episode. If it accepts a ``key`` keyword (or ``**kwargs``), it is
+            called as ``agent_factory(sim, task, key=task_key)`` so that it can
+            seed the agent from the episode id.
+        task_keys: the episodes to run, in order; ids must be unique.
+        store: where records are read from and appended to.
+        agent_config: the agent's config, stored in every record.
+        progress: show a tqdm progress bar.
+        extra_fields: more fields stored in every record (e.g. ``{"env": ...}``).
+        on_record: called with each new record right after it is stored.
+        step_limit: passed to :func:`run_episode`.
+
+    Returns:
+        The records of all ``task_keys`` (resumed and new), in ``task_keys``
+        order.
+
+    Raises:
+        ValueError: if two task keys share an id, or an extra field clashes
+            with a record field.
+
+    Examples:
+        >>> store = EpisodeStore("outputs/eval/expert_val/episodes.jsonl")  # doctest: +SKIP
+        >>> records = evaluate(  # doctest: +SKIP
+        ...     sim=sim,
+        ...     agent_factory=lambda sim, task: GreedyExpert(sim),
+        ...     task_keys=envs.split_tasks("val")[:5],
+        ...     store=store,
+        ...     agent_config={"name": "expert"},
+        ... )
+    """
+    ids = [key.id for key in task_keys]
+    if len(set(ids)) != len(ids):
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        raise ValueError(f"task keys with duplicate ids: {dup}")
+    extra = dict(extra_fields or {})
+    clash = sorted(set(extra) & {*_RUNNER_KEYS, *_STEP_KEYS})
+    if clash:
+        raise ValueError(f"extra_fields {clash} clash with record fields")
+    agent_config = dict(agent_config)
+    pass_key = _takes_key(agent_factory)
+
+    done = store.done_ids()
+    todo = [key for key in task_keys if key.id not in done]
+    by_id = {r["id"]: r for r in store.records()}
+    bar = tqdm(
+        total=len(task_keys),
+        initial=len(task_keys) - len(todo),
+        disable=not progress,
+        desc=f"evaluate {agent_config.get('name', 'agent')}",
+        unit="ep",
+        dynamic_ncols=True,
+    )
+    try:
+        for key in todo:
+            bar.set_postfix_str(key.id)
+            task = key.make()
+            agent = agent_factory(sim, task, key=key) if pass_key else agent_factory(sim, task)
+            result = run_episode(sim, agent, task, step_limit=step_limit)
+            clash = sorted(set(result) & set(extra))
+            if clash:
+                raise ValueError(f"episode metrics {clash} clash with extra_fields")
+            record = {
+                "id": key.id,
+                "split": key.split,
+                "scene": f"{key.room_type}/{key.scene_index}",
+                "room_type": key.room_type,
+                "scene_index": int(key.scene_index),
+                "scene_seed": int(key.scene_seed),
+                "episode": int(key.episode_index),
+                "agent": agent_config,
+                **extra,
+                **result,
+            }
+            by_id[key.id] = stored = store.append(record)
+            bar.update(1)
+            if on_record is not None:
+                on_record(stored)
+    finally:
+        bar.close()
+    return [by_id[i] for i in ids]
+
+
+def metric_names(records: Iterable[Mapping[str, Any]], *, exclude: Iterable[str] = ()) -> list[str]:
+    """Names of the numeric, non-bookkeeping fields of ``records``.
+
+    Args:
+        records: episode records.
+        exclude: keyword-only; more field names to leave out.
+
+    Returns:
+        Metric names in first-seen order (the simulator's metrics, then
+        ``steps_walkthrough``, ``steps_unshuffle``, ``wall_s``), leaving out
+        :data:`RECORD_KEYS`. A field counts if it holds numbers (bools
+        included) or ``None`` (how the store writes NaN), so a metric that is
+        NaN in every episode still shows, with ``None`` statistics.
+
+    Examples:
+        >>> metric_names([{"id": "a", "episode": 0, "success": 1.0, "wall_s": 0.1}])
+        ['success', 'wall_s']
+    """
+    skip = {*RECORD_KEYS, *exclude}
+    order: dict[str, None] = {}
+    other: set[str] = set()
+    for record in records:
+        for name, value in record.items():
+            if name in skip:
+                continue
+            order.setdefault(name)
+            if value is not None and not isinstance(value, (int, float)):
+                other.add(name)
+    names = [n for n in order if n not in other]
+    return [n for n in names if n not in _STEP_KEYS] + [n for n in _STEP_KEYS if n in names]

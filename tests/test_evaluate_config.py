@@ -1,0 +1,257 @@
+"""Tests for evaluate.py: the Hydra config, its validation and a resumed run."""
+
+from __future__ import annotations
+
+import json
+import sys
+import types
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hydra import compose, initialize_config_dir
+from hydra.errors import MissingConfigException
+from omegaconf import OmegaConf
+
+import evaluate
+from evaluate import AGENTS, ConfigError, episode_seed, run, validate_config
+
+CONFIGS = str(Path(evaluate.__file__).resolve().parent / "configs")
+
+
+def _compose(overrides=(), **kwargs):
+    with initialize_config_dir(version_base="1.3", config_dir=CONFIGS):
+        return compose("config", overrides=list(overrides), **kwargs)
+
+
+def test_compose_random_val():
+    cfg = _compose(["agent=random", "split=val", "episodes=3"])
+    assert cfg.agent.name == "random"
+    assert cfg.agent.seed == cfg.seed == 0
+    assert cfg.split == "val"
+    assert cfg.episodes == 3
+    assert cfg.output_dir == "outputs/eval/random_val"
+    assert OmegaConf.to_container(cfg.env) == {
+        "width": 224,
+        "height": 224,
+        "fov_deg": 90,
+        "max_steps_walkthrough": 250,
+        "max_steps_unshuffle": 500,
+    }
+    validate_config(cfg, available=3)
+
+
+def test_compose_defaults():
+    cfg = _compose()
+    assert cfg.agent.name == "expert"
+    assert cfg.episodes == 100
+    assert cfg.output_dir == "outputs/eval/expert_val"
+    assert _compose(["seed=7", "agent=random"]).agent.seed == 7
+
+
+def test_hydra_does_not_chdir_and_runs_under_outputs_hydra():
+    cfg = _compose(return_hydra_config=True)
+    assert cfg.hydra.job.chdir is False
+    assert str(cfg.hydra.run.dir).startswith("outputs/hydra/")
+    assert str(cfg.hydra.sweep.dir).startswith("outputs/hydra/")
+
+
+def test_every_agent_config_is_registered():
+    names = {p.stem for p in (Path(CONFIGS) / "agent").glob("*.yaml")}
+    assert names == set(AGENTS)
+    for name in names:
+        assert _compose([f"agent={name}"]).agent.name == name
+    assert AGENTS["expert"].privileged and not AGENTS["random"].privileged
+
+
+def test_unknown_agent_group_lists_valid_ones():
+    with pytest.raises(MissingConfigException, match="expert"):
+        _compose(["agent=nonexistent"])
+
+
+@pytest.mark.parametrize(
+    "override, match",
+    [
+        ("episodes=0", r"episodes=0 is out of range: split 'val' has 3 episodes; use 1 <= "),
+        ("episodes=4", "episodes=4 is out of range"),
+        ("episodes=-1", "out of range"),
+        ("episodes=abc", "episodes must be an integer"),
+        ("episodes=true", "episodes must be an integer"),
+        ("split=dev", "split='dev' is not a split; choose one of train, val, test"),
+        ("agent.name=mass", "unknown agent 'mass'; valid agents: expert, random"),
+        ("output_dir=''", "output_dir must not be empty"),
+        ("env.width=0", "env.width must be >= 1"),
+        ("env.max_steps_unshuffle=1.5", "env.max_steps_unshuffle must be an integer"),
+        ("env.fov_deg=180", "fov_deg"),
+    ],
+)
+def test_validate_config_rejects(override, match):
+    cfg = _compose(["agent=random", "episodes=3", override])
+    with pytest.raises(ValueError, match=match) as info:
+        validate_config(cfg, available=3)
+    assert isinstance(info.value, ConfigError)
+
+
+def test_episode_seed_is_stable_and_distinct():
+    # sha256-based, so it does not change between processes (unlike hash()).
+    assert episode_seed(0, "val/kitchen/0/3") == episode_seed(0, "val/kitchen/0/3")
+    assert episode_seed(0, "val/kitchen/0/3") != episode_seed(0, "val/kitchen/0/4")
+    assert episode_seed(5, "x") == (episode_seed(0, "x") + 5) % 2**32
+    assert 0 <= episode_seed(2**40, "x") < 2**32
+
+
+# --- an end-to-end run of evaluate.run with fakes for envs ----------------------------------
+
+
+class _Key:
+    def __init__(self, i):
+        self.split, self.room_type, self.scene_index = "val", "bedroom", i // 2
+        self.scene_seed, self.episode_index = 100 + i // 2, i % 2
+        self.id = f"val/bedroom/{self.scene_index}/{self.episode_index}"
+
+    def make(self):
+        return {"episode_index": self.episode_index}
+
+
+class _Sim:
+    action_names = ("move_ahead", "done")
+    instances = []
+
+    def __init__(self, **kwargs):
+        self.kwargs = kwargs
+        self.closed = False
+        _Sim.instances.append(self)
+
+    def reset(self, task):
+        self.task, self._steps, self._phase = task, [0, 0], 0
+        return {"phase": np.array(0)}
+
+    def step(self, action):
+        self._steps[self._phase] += 1
+        ended = False
+        if action == 1:
+            ended = self._phase == 1
+            self._phase = 1
+        return {"phase": np.array(self._phase)}, 0.0, ended, {}
+
+    @property
+    def steps_per_phase(self):
+        return tuple(self._steps)
+
+    def episode_metrics(self):
+        ok = float(self.task["episode_index"])
+        return {"success": ok, "prop_fixed_strict": ok, "energy_prop": float("nan")}
+
+    def close(self):
+        self.closed = True
+
+
+class _RandomAgent:
+    def __init__(self, *, num_actions, seed):
+        self.num_actions, self.seed = num_actions, seed
+
+    def reset(self, obs):
+        self.rng = np.random.default_rng(self.seed)
+
+    def act(self, obs):
+        return int(self.rng.integers(self.num_actions))
+
+
+@pytest.fixture
+def fake_random_agent(monkeypatch):
+    module = types.ModuleType("envs.agents")
+    module.RandomAgent = _RandomAgent
+    monkeypatch.setitem(sys.modules, "envs.agents", module)
+    _Sim.instances.clear()
+
+
+def _run(cfg, n_keys=4):
+    return run(
+        cfg,
+        split_tasks=lambda split: [_Key(i) for i in range(n_keys)],
+        make_sim=_Sim,
+        progress=False,
+    )
+
+
+def test_run_writes_contract_and_resumes(tmp_path, capsys, fake_random_agent):
+    out = tmp_path / "eval"
+    cfg = _compose(["agent=random", "episodes=2", f"output_dir={out}"])
+    summary = _run(cfg)
+    sim = _Sim.instances[-1]
+    assert sim.kwargs == {
+        "width": 224,
+        "height": 224,
+        "fov_deg": 90.0,
+        "max_steps": (250, 500),
+        "privileged": False,
+    }
+    assert sim.closed
+    first = capsys.readouterr().out
+    assert "resuming" not in first and "0 resumed, 2 run now" in first
+    assert "success" in first and "episodes: 2" in first
+
+    lines = (out / "episodes.jsonl").read_text().splitlines()
+    assert len(lines) == 2
+    rec = json.loads(lines[1])
+    assert rec["id"] == "val/bedroom/0/1"
+    assert rec["split"] == "val" and rec["scene"] == "bedroom/0" and rec["episode"] == 1
+    assert rec["agent"] == {"name": "random", "seed": 0}
+    assert rec["env"]["width"] == 224
+    assert rec["energy_prop"] is None  # NaN is stored as null
+    assert {"steps_walkthrough", "steps_unshuffle", "wall_s"} <= set(rec)
+    on_disk = json.loads((out / "summary.json").read_text())
+    assert on_disk == summary
+    assert on_disk["episodes"] == 2
+    assert on_disk["metrics"]["success"] == {"mean": 0.5, "ci68": 0.5}
+    assert on_disk["metrics"]["energy_prop"] == {"mean": None, "ci68": None}
+
+    # Rerun with more episodes: the two finished ones are skipped.
+    summary = _run(_compose(["agent=random", "episodes=4", f"output_dir={out}"]))
+    second = capsys.readouterr().out
+    assert "resuming: 2 of 4 episodes already in" in second
+    assert "2 resumed, 2 run now" in second
+    ids = [json.loads(x)["id"] for x in (out / "episodes.jsonl").read_text().splitlines()]
+    assert len(ids) == 4 and len(set(ids)) == 4
+    assert summary["episodes"] == 4
+
+    # Fewer episodes than stored: the summary covers only the first N.
+    summary = _run(_compose(["agent=random", "episodes=1", f"output_dir={out}"]))
+    third = capsys.readouterr().out
+    assert "3 more episodes beyond" in third
+    assert summary["episodes"] == 1
+
+
+def test_run_refuses_to_mix_configurations(tmp_path, fake_random_agent):
+    out = tmp_path / "eval"
+    _run(_compose(["agent=random", "episodes=1", f"output_dir={out}"]))
+    with pytest.raises(ConfigError, match="agent="):
+        _run(_compose(["agent=random", "seed=1", "episodes=2", f"output_dir={out}"]))
+    with pytest.raises(ConfigError, match="env="):
+        _run(_compose(["agent=random", "env.width=64", "episodes=2", f"output_dir={out}"]))
+    assert len((out / "episodes.jsonl").read_text().splitlines()) == 1
+
+
+def test_run_validates_before_building_anything(tmp_path, fake_random_agent):
+    cfg = _compose(["agent=random", "episodes=5", f"output_dir={tmp_path / 'eval'}"])
+    with pytest.raises(ConfigError, match="out of range"):
+        _run(cfg, n_keys=4)
+    assert _Sim.instances == []
+    assert not (tmp_path / "eval").exists()
+
+
+def test_random_agent_seeds_differ_per_episode(tmp_path, monkeypatch):
+    seeds = []
+
+    class Recording(_RandomAgent):
+        def __init__(self, *, num_actions, seed):
+            super().__init__(num_actions=num_actions, seed=seed)
+            assert num_actions == len(_Sim.action_names)
+            seeds.append(seed)
+
+    module = types.ModuleType("envs.agents")
+    module.RandomAgent = Recording
+    monkeypatch.setitem(sys.modules, "envs.agents", module)
+    _run(_compose(["agent=random", "seed=3", "episodes=3", f"output_dir={tmp_path}"]))
+    ids = [_Key(i).id for i in range(3)]
+    assert seeds == [episode_seed(3, i) for i in ids]
