@@ -486,6 +486,7 @@ def sample_placement(
     *,
     tries: int = 30,
     avoid: list[Placement] = (),
+    floor: bool = False,
 ) -> Placement | None:
     """Draw a resting place for ``spec`` that collides with nothing.
 
@@ -497,6 +498,7 @@ def sample_placement(
         rng: the generator to draw from.
         tries: rejection-sampling attempts.
         avoid: extra placements (of ``others``' goals, say) to keep clear of.
+        floor: allow the floor whatever the type's usual placement (shuffles do).
 
     Returns:
         A :class:`Placement`, or ``None`` if no spot was found.
@@ -505,7 +507,7 @@ def sample_placement(
     supports: list[WorldSurface] = []
     if model.placement in ("surface", "any"):
         supports += scene.surfaces()
-    if model.placement in ("floor", "any"):
+    if model.placement in ("floor", "any") or floor:
         supports += _floor_regions(scene)
     hx, hy, hz = spec.half_extents
     reach = math.hypot(hx, hy)

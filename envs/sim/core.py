@@ -89,7 +89,7 @@ class RearrangeSim:
         self.privileged = bool(privileged)
         self.world = World(self.camera)
         self._episode: _Episode | None = None
-        self._seg: np.ndarray | None = None
+        self._bodies_in_view = np.zeros(0, np.int64)
 
     def close(self) -> None:
         """Release the pybullet client."""
@@ -219,15 +219,13 @@ class RearrangeSim:
 
     def _visible_objects(self) -> list[int]:
         """Pickupables in the current frame whose centre is within reach."""
-        ids = np.unique(self._seg)
-        objects = self.world.body_object[ids + 1]
+        objects = self.world.body_object[self._bodies_in_view + 1]
         objects = objects[objects >= 0]
         eye = self._episode.agent.eye()
         return [int(k) for k in objects if np.linalg.norm(np.asarray(self.world.placements[k].position) - eye) <= VISIBILITY_DISTANCE]
 
     def _visible_openables(self) -> list[int]:
-        ids = np.unique(self._seg)
-        openables = self.world.body_openable[ids + 1]
+        openables = self.world.body_openable[self._bodies_in_view + 1]
         eye = self._episode.agent.eye()
         return [int(k) for k in openables[openables >= 0] if self.world.openable_distance(int(k), eye) <= VISIBILITY_DISTANCE]
 
@@ -354,7 +352,8 @@ class RearrangeSim:
     def _observe(self, *, action_success: bool) -> dict:
         ep = self._episode
         rgb, depth, seg = self.world.render(ep.agent)
-        self._seg = seg
+        # bincount over body ids is ~5x faster than np.unique on a frame
+        self._bodies_in_view = np.flatnonzero(np.bincount(seg.ravel() + 1)) - 1
         self._sight_reward = self._track_seen() if ep.phase == 0 and not ep.finished else 0.0
         held = -1 if self.world.held is None else CLASS_INDEX[self.world.objects[self.world.held].object_type]
         obs = {

@@ -150,7 +150,7 @@ def _draw(scene, world, room_type, scene_seed, episode_index, seed, moved, opene
     for k in chosen:
         others = [o for m, o in enumerate(scene.objects) if m != k]
         current = [pl for m, pl in enumerate(placements) if m != k]
-        new = sample_placement(scene, scene.objects[k], current, others, rng, avoid=list(scene.placements), tries=60)
+        new = sample_placement(scene, scene.objects[k], current, others, rng, avoid=list(scene.placements), tries=60, floor=True)
         if new is None:
             return None
         placements[k] = new
