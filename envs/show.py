@@ -44,7 +44,8 @@ _KEYS = ("split", "scene", "episode", "out", "width", "height")
 _USAGE = (
     "usage: python -m envs.show split=val scene=0 episode=3 out=DIR [width=224] [height=224]\n"
     f"  split    one of {', '.join(SPLITS)} (default val)\n"
-    "  scene    index into the split's scene list (0..19 for val/test, 0..79 for train; default 0)\n"
+    "  scene    index into the split's scene list, scene_seeds(split) order\n"
+    "           (0..19 for val/test, 0..79 for train; default 0)\n"
     f"  episode  RoomR episode index, 0..{EPISODES_PER_SCENE - 1} (default 0)\n"
     "  out      output folder (default show/<split>-<scene>-<episode>)\n"
     "  width    render width in pixels, 16..1024 (default 224)\n"
@@ -108,7 +109,8 @@ def render_episode_pngs(
 
     Examples:
         >>> from envs.tasks import make_task
-        >>> paths = render_episode_pngs(make_task("bathroom", 20, 1), "/tmp/show", width=64, height=64)
+        >>> task = make_task("bathroom", 20, 1)
+        >>> paths = render_episode_pngs(task, "/tmp/show", width=64, height=64)
         >>> [p.name for p in paths]
         ['walkthrough_start.png', 'unshuffle_start.png', 'plan.png']
     """
@@ -133,7 +135,9 @@ def render_episode_pngs(
 
 def _task_title(task: Task) -> str:
     changed = ", ".join(task.changed) or "nothing"
-    return f"{task.room_type} seed {task.scene_seed} episode {task.episode_index} (changed: {changed})"
+    return (
+        f"{task.room_type} seed {task.scene_seed} episode {task.episode_index} (changed: {changed})"
+    )
 
 
 # -- phase views -------------------------------------------------------------------------------
@@ -145,11 +149,12 @@ def _phase_figure(obs: dict, title: str, path: Path) -> None:
     axes[0].set_title("RGB")
 
     masked = np.ma.masked_where(depth <= 0, depth)
-    cmap = matplotlib.colormaps["viridis"].copy()
-    cmap.set_bad((0.0, 0.0, 0.0))
+    cmap = matplotlib.colormaps["viridis"].with_extremes(bad="black")
     vmax = float(depth.max()) if depth.max() > 0 else 1.0
     image = axes[1].imshow(masked, cmap=cmap, vmin=0.0, vmax=vmax, interpolation="nearest")
-    fig.colorbar(image, ax=axes[1], fraction=0.046, pad=0.03, label="planar depth (m); black: no hit")
+    fig.colorbar(
+        image, ax=axes[1], fraction=0.046, pad=0.03, label="planar depth (m); black: no hit"
+    )
     axes[1].set_title("depth")
 
     colors = class_colors()
@@ -245,8 +250,15 @@ def _plan_figure(task: Task, free: np.ndarray, title: str, path: Path) -> None:
         if math.hypot(gx - sx, gy - sy) > 0.03:
             ax.add_patch(
                 FancyArrowPatch(
-                    (sx, sy), (gx, gy), arrowstyle="-|>", mutation_scale=16, lw=1.8, color="red",
-                    shrinkA=4, shrinkB=4, zorder=8,
+                    (sx, sy),
+                    (gx, gy),
+                    arrowstyle="-|>",
+                    mutation_scale=16,
+                    lw=1.8,
+                    color="red",
+                    shrinkA=4,
+                    shrinkB=4,
+                    zorder=8,
                 )  # fmt: skip
             )
         ax.annotate(
@@ -256,17 +268,22 @@ def _plan_figure(task: Task, free: np.ndarray, title: str, path: Path) -> None:
             textcoords="offset points",
             fontsize=7,
             color="darkred",
-            zorder=9,
+            zorder=12,
             bbox={"boxstyle": "round,pad=0.2", "fc": "w", "ec": "red", "alpha": 0.85},
         )
 
     (i, j), yaw = task.start_cell, task.start_yaw_index * math.pi / 2
     ax_, ay = (i + 0.5) * GRID_STEP, (j + 0.5) * GRID_STEP
-    ax.add_patch(Circle((ax_, ay), AGENT_RADIUS, fc="royalblue", ec="k", alpha=0.8, zorder=10))
+    ax.add_patch(Circle((ax_, ay), AGENT_RADIUS, fc="royalblue", ec="k", alpha=0.6, zorder=10))
     ax.add_patch(
         FancyArrowPatch(
-            (ax_, ay), (ax_ + 0.45 * math.cos(yaw), ay + 0.45 * math.sin(yaw)),
-            arrowstyle="-|>", mutation_scale=18, lw=2.2, color="navy", zorder=11,
+            (ax_, ay),
+            (ax_ + 0.45 * math.cos(yaw), ay + 0.45 * math.sin(yaw)),
+            arrowstyle="-|>",
+            mutation_scale=18,
+            lw=2.2,
+            color="navy",
+            zorder=11,
         )  # fmt: skip
     )
 
@@ -276,7 +293,9 @@ def _plan_figure(task: Task, free: np.ndarray, title: str, path: Path) -> None:
         Patch(facecolor="0.8", edgecolor="red", lw=2.5, label="changed openable (goal->start)"),
         Patch(facecolor=matplotlib.colormaps["Greens"](0.25), label="free floor (goal state)"),
         Line2D([], [], marker="o", ls="", mfc="0.7", mec="k", label="pickupable at goal"),
-        Line2D([], [], marker="X", ls="", mfc="red", mec="k", ms=9, label="moved: shuffled position"),
+        Line2D(
+            [], [], marker="X", ls="", mfc="red", mec="k", ms=9, label="moved: shuffled position"
+        ),
         Line2D([], [], color="red", lw=1.8, marker=">", label="moved: shuffled -> goal"),
         Line2D([], [], marker="o", ls="", mfc="royalblue", mec="k", ms=10, label="agent start"),
     ]

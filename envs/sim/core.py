@@ -89,7 +89,6 @@ class RearrangeSim:
         self.privileged = bool(privileged)
         self.world = World(self.camera)
         self._episode: _Episode | None = None
-        self._bodies_in_view = np.zeros(0, np.int64)
 
     def close(self) -> None:
         """Release the pybullet client."""
@@ -218,16 +217,10 @@ class RearrangeSim:
         return self._open(name.removeprefix("open_by_type_"))
 
     def _visible_objects(self) -> list[int]:
-        """Pickupables in the current frame whose centre is within reach."""
-        objects = self.world.body_object[self._bodies_in_view + 1]
-        objects = objects[objects >= 0]
-        eye = self._episode.agent.eye()
-        return [int(k) for k in objects if np.linalg.norm(np.asarray(self.world.placements[k].position) - eye) <= VISIBILITY_DISTANCE]
+        return self.world.visible(self._episode.agent)[0]
 
     def _visible_openables(self) -> list[int]:
-        openables = self.world.body_openable[self._bodies_in_view + 1]
-        eye = self._episode.agent.eye()
-        return [int(k) for k in openables[openables >= 0] if self.world.openable_distance(int(k), eye) <= VISIBILITY_DISTANCE]
+        return self.world.visible(self._episode.agent)[1]
 
     def _pickup(self, object_type: str) -> bool:
         world = self.world
@@ -337,8 +330,8 @@ class RearrangeSim:
         ep = self._episode
         total = len(self._scored_names())
         before = len(ep.seen)
-        names = [self.world.objects[k].name for k in self._visible_objects()]
-        names += [self.world.openables[k].name for k in self._visible_openables()]
+        objects, openables = self.world.visible(ep.agent)
+        names = [self.world.objects[k].name for k in objects] + [self.world.openables[k].name for k in openables]
         ep.seen.update(names)
         return 5.0 * (len(ep.seen) - before) / total
 
@@ -352,8 +345,6 @@ class RearrangeSim:
     def _observe(self, *, action_success: bool) -> dict:
         ep = self._episode
         rgb, depth, seg = self.world.render(ep.agent)
-        # bincount over body ids is ~5x faster than np.unique on a frame
-        self._bodies_in_view = np.flatnonzero(np.bincount(seg.ravel() + 1)) - 1
         self._sight_reward = self._track_seen() if ep.phase == 0 and not ep.finished else 0.0
         held = -1 if self.world.held is None else CLASS_INDEX[self.world.objects[self.world.held].object_type]
         obs = {

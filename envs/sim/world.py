@@ -262,6 +262,34 @@ class World:
                                 return poses
         return poses
 
+    def visible(self, pose: AgentPose) -> tuple[list[int], list[int]]:
+        """Objects and openables visible from ``pose`` within reach (RoomR's "visible").
+
+        Visibility is geometric (a clear ray from the eye to a sample point in
+        the view frustum), so it does not depend on the image resolution; the
+        expert and the task generator use the same test.
+
+        Returns:
+            Indices of visible pickupables (centre within 1.5 m) and of visible
+            openables (nearest point within 1.5 m).
+        """
+        eye = pose.eye()
+        centres = np.array([pl.position for pl in self.placements])
+        near = np.flatnonzero(np.linalg.norm(centres - eye, axis=1) <= VISIBILITY_DISTANCE)
+        objects = [int(k) for k in near if k != self.held and self._sees(pose, self.sample_points(int(k)), self.body_of_object(int(k)))]
+        openables = [
+            k
+            for k in range(len(self.openables))
+            if self.openable_distance(k, eye) <= VISIBILITY_DISTANCE
+            and self._sees(pose, self.openable_points(k), self.body_of_openable(k))
+        ]
+        return objects, openables
+
+    def _sees(self, pose: AgentPose, points: np.ndarray, body: int) -> bool:
+        eye = pose.eye()
+        inside = self.camera.in_view(points, eye, pose.yaw, pose.pitch)
+        return bool(inside.any() and self.visible_points(eye, points[inside], target=body).any())
+
     def body_of_object(self, index: int) -> int:
         return int(self._object_bodies[index])
 
