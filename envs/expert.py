@@ -68,7 +68,9 @@ class GreedyExpert:
             self._phase = int(obs["phase"])
             self._plan.clear()
         if not self._plan:
-            self._plan.extend(self._walkthrough_plan() if self._phase == 0 else self._unshuffle_plan())
+            self._plan.extend(
+                self._walkthrough_plan() if self._phase == 0 else self._unshuffle_plan()
+            )
         return self.sim.action_names.index(self._plan.popleft())
 
     # -- planning ------------------------------------------------------------------------------
@@ -76,7 +78,11 @@ class GreedyExpert:
         world = self.sim.world
         while self._walkthrough_targets:
             k = self._walkthrough_targets.pop(0)
-            plan = self._plan_to(world.interactable_poses(world.sample_points(k), self._reachable(), target=world.body_of_object(k)))
+            plan = self._plan_to(
+                world.interactable_poses(
+                    world.sample_points(k), self._reachable(), target=world.body_of_object(k)
+                )
+            )
             if plan:  # an empty plan: the agent already looks at it
                 return plan
         return ["done"]
@@ -91,11 +97,18 @@ class GreedyExpert:
         kind, k, name = target
         self._tries[name] = self._tries.get(name, 0) + 1
         if kind == "object":
-            poses = world.interactable_poses(world.sample_points(k), self._reachable(), target=world.body_of_object(k))
+            poses = world.interactable_poses(
+                world.sample_points(k), self._reachable(), target=world.body_of_object(k)
+            )
             poses = self._unambiguous(k, poses)
             action = f"pickup_{world.objects[k].object_type}"
         else:
-            poses = world.interactable_poses(world.openable_points(k), self._reachable(), target=world.body_of_openable(k), distance="nearest")
+            poses = world.interactable_poses(
+                world.openable_points(k),
+                self._reachable(),
+                target=world.body_of_openable(k),
+                distance="nearest",
+            )
             action = f"open_by_type_{world.openables[k].object_type}"
         plan = self._plan_to(poses)
         return (plan + [action]) if plan is not None else self._unshuffle_plan()
@@ -107,7 +120,9 @@ class GreedyExpert:
         self._tries[f"drop:{name}"] = self._tries.get(f"drop:{name}", 0) + 1
         if self._tries[f"drop:{name}"] > MAX_TRIES:
             return ["drop_held_object_with_snap"]
-        plan = self._plan_to(world.interactable_poses(world.sample_points(k, goal), self._reachable(), target=None))
+        plan = self._plan_to(
+            world.interactable_poses(world.sample_points(k, goal), self._reachable(), target=None)
+        )
         return (plan or []) + ["drop_held_object_with_snap"]
 
     def _next_target(self) -> tuple[str, int, str] | None:
@@ -122,7 +137,9 @@ class GreedyExpert:
             index = k if goal.pickupable else k - len(world.objects)
             x, y = now.position[:2]
             cost = abs(x - (agent.i + 0.5) * 0.25) + abs(y - (agent.j + 0.5) * 0.25)
-            candidates.append((self._tries.get(goal.name, 0), kind != "openable", cost, kind, index, goal.name))
+            candidates.append(
+                (self._tries.get(goal.name, 0), kind != "openable", cost, kind, index, goal.name)
+            )
         if not candidates:
             return None
         best = min(candidates)
@@ -131,12 +148,20 @@ class GreedyExpert:
     def _unambiguous(self, k: int, poses: list[AgentPose]) -> list[AgentPose]:
         """Prefer poses from which the target is the nearest instance of its type."""
         world = self.sim.world
-        same = [m for m, o in enumerate(world.objects) if o.object_type == world.objects[k].object_type and m != k]
+        same = [
+            m
+            for m, o in enumerate(world.objects)
+            if o.object_type == world.objects[k].object_type and m != k
+        ]
         if not same:
             return poses
         others = np.array([world.placements[m].position for m in same])
         target = np.asarray(world.placements[k].position)
-        good = [p for p in poses if np.linalg.norm(target - p.eye()) < np.linalg.norm(others - p.eye(), axis=1).min()]
+        good = [
+            p
+            for p in poses
+            if np.linalg.norm(target - p.eye()) < np.linalg.norm(others - p.eye(), axis=1).min()
+        ]
         return good or poses
 
     def _reachable(self) -> np.ndarray:
@@ -151,8 +176,15 @@ class GreedyExpert:
         best, best_cost = None, np.inf
         for pose in poses:
             d = distances[index[pose.i, pose.j]] if index[pose.i, pose.j] >= 0 else np.inf
-            turns = min((pose.yaw_index - agent.yaw_index) % 4, (agent.yaw_index - pose.yaw_index) % 4)
-            cost = d + turns + abs(pose.pitch_index - agent.pitch_index) + (pose.standing != agent.standing)
+            turns = min(
+                (pose.yaw_index - agent.yaw_index) % 4, (agent.yaw_index - pose.yaw_index) % 4
+            )
+            cost = (
+                d
+                + turns
+                + abs(pose.pitch_index - agent.pitch_index)
+                + (pose.standing != agent.standing)
+            )
             if cost < best_cost:
                 best, best_cost = pose, cost
         if best is None:
@@ -176,7 +208,9 @@ def _grid_search(free: np.ndarray, start: tuple[int, int]):
         rows += list(index[a[ok, 0], a[ok, 1]])
         cols += list(index[b[ok, 0], b[ok, 1]])
     graph = csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(cells), len(cells)))
-    distances, predecessors = shortest_path(graph, directed=False, unweighted=True, indices=index[start], return_predecessors=True)
+    distances, predecessors = shortest_path(
+        graph, directed=False, unweighted=True, indices=index[start], return_predecessors=True
+    )
     return distances, predecessors, index
 
 

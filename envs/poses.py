@@ -60,4 +60,6 @@ def obb_corners(pose: ObjectPose) -> np.ndarray | None:
         return None
     signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], float)
     local = signs * np.asarray(pose.half_extents, float)
-    return local @ Rotation.from_quat(pose.rotation).as_matrix().T + np.asarray(pose.position, float)
+    return local @ Rotation.from_quat(pose.rotation).as_matrix().T + np.asarray(
+        pose.position, float
+    )

@@ -63,7 +63,10 @@ def _shapes(parts: tuple[Part, ...], client: int) -> tuple[int, int]:
     positions = [list(part.offset) for part in parts]
     orientations = [list(part.orientation) for part in parts]
     collision = p.createCollisionShapeArray(
-        **kwargs, collisionFramePositions=positions, collisionFrameOrientations=orientations, physicsClientId=client
+        **kwargs,
+        collisionFramePositions=positions,
+        collisionFrameOrientations=orientations,
+        physicsClientId=client,
     )
     visual = p.createVisualShapeArray(
         **kwargs,
@@ -94,7 +97,9 @@ def _structure(scene: SceneSpec, client: int) -> list[int]:
     ids = []
     for part, position in pieces:
         collision, visual = _shapes((part,), client)
-        ids.append(p.createMultiBody(0, collision, visual, basePosition=position, physicsClientId=client))
+        ids.append(
+            p.createMultiBody(0, collision, visual, basePosition=position, physicsClientId=client)
+        )
     return ids
 
 
@@ -168,7 +173,9 @@ def build_scene(scene: SceneSpec, client: int) -> BuiltScene:
         )
         names.append(spec.name)
         classes.append(CLASS_INDEX[spec.object_type])
-    built = BuiltScene(client, scene, structure, furniture, objects, np.array([0, *classes], np.int64), names)
+    built = BuiltScene(
+        client, scene, structure, furniture, objects, np.array([0, *classes], np.int64), names
+    )
     for f in scene.openables():
         set_openness(built, f.name, scene.openness[f.name])
     return built

@@ -91,25 +91,35 @@ def _top(w, d, z, margin=0.04) -> Surface:
 def _legs(w, d, h, color, r=0.025) -> tuple[Part, ...]:
     dx, dy = w / 2 - r - 0.02, d / 2 - r - 0.02
     return tuple(
-        box(r, r, h / 2, at=(sx * dx, sy * dy, h / 2), color=color) for sx in (-1, 1) for sy in (-1, 1)
+        box(r, r, h / 2, at=(sx * dx, sy * dy, h / 2), color=color)
+        for sx in (-1, 1)
+        for sy in (-1, 1)
     )
 
 
 def _table(w, d, h, color) -> FurnitureModel:
     top = box(w / 2, d / 2, 0.02, at=(0, 0, h - 0.02), color=color)
-    return FurnitureModel(w, d, h, (top, *_legs(w, d, h - 0.04, color)), (_top(w, d, h),), clearance=0.4)
+    return FurnitureModel(
+        w, d, h, (top, *_legs(w, d, h - 0.04, color)), (_top(w, d, h),), clearance=0.4
+    )
 
 
 def _block(w, d, h, color, *, clearance=0.5, surface=True) -> FurnitureModel:
     body = box(w / 2, d / 2, h / 2, at=(0, 0, h / 2), color=color)
-    return FurnitureModel(w, d, h, (body,), (_top(w, d, h),) if surface else (), clearance=clearance)
+    return FurnitureModel(
+        w, d, h, (body,), (_top(w, d, h),) if surface else (), clearance=clearance
+    )
 
 
 def _shelves(w, d, boards, color, *, thickness=0.02) -> FurnitureModel:
     h = boards[-1] + thickness
-    sides = tuple(box(0.015, d / 2, h / 2, at=(sx * (w / 2 - 0.015), 0, h / 2), color=color) for sx in (-1, 1))
+    sides = tuple(
+        box(0.015, d / 2, h / 2, at=(sx * (w / 2 - 0.015), 0, h / 2), color=color) for sx in (-1, 1)
+    )
     back = box(w / 2, 0.01, h / 2, at=(0, -d / 2 + 0.01, h / 2), color=color)
-    planks = tuple(box(w / 2 - 0.03, d / 2 - 0.01, thickness / 2, at=(0, 0.01, z), color=color) for z in boards)
+    planks = tuple(
+        box(w / 2 - 0.03, d / 2 - 0.01, thickness / 2, at=(0, 0.01, z), color=color) for z in boards
+    )
     gaps = [*np.diff(boards) - thickness - 0.03, 0.6]
     surfaces = tuple(
         Surface(-w / 2 + 0.06, w / 2 - 0.06, -d / 2 + 0.05, d / 2 - 0.04, z + thickness / 2, gap)
@@ -125,7 +135,10 @@ def _seat(w, d, seat_h, back_h, color, *, arms=True) -> FurnitureModel:
     inner = w / 2
     if arms:
         arm_h = seat_h + 0.2
-        parts += [box(0.08, d / 2, arm_h / 2, at=(sx * (w / 2 - 0.08), 0, arm_h / 2), color=color) for sx in (-1, 1)]
+        parts += [
+            box(0.08, d / 2, arm_h / 2, at=(sx * (w / 2 - 0.08), 0, arm_h / 2), color=color)
+            for sx in (-1, 1)
+        ]
         inner = w / 2 - 0.16
     seat = Surface(-inner + 0.04, inner - 0.04, -d / 2 + 0.22, d / 2 - 0.05, seat_h)
     return FurnitureModel(w, d, back_h, tuple(parts), (seat,), clearance=0.5)
@@ -145,41 +158,60 @@ def _carcass(w, d, h, color, z0=0.0) -> Part:
 def _cabinet(rng, color) -> FurnitureModel:
     w, d, h = rng.uniform(0.6, 1.0), 0.5, rng.uniform(0.8, 1.0)
     door = _door(w, h - 0.04, _shade(color, 0.9), 0.02)
-    door = Articulation(door.parts, door.joint, (-w / 2, d / 2 - 0.024, 0.02), door.axis, door.joint_range)
-    return FurnitureModel(w, d, h, (_carcass(w, d, h, color),), (_top(w, d, h),), door, clearance=0.8)
+    door = Articulation(
+        door.parts, door.joint, (-w / 2, d / 2 - 0.024, 0.02), door.axis, door.joint_range
+    )
+    return FurnitureModel(
+        w, d, h, (_carcass(w, d, h, color),), (_top(w, d, h),), door, clearance=0.8
+    )
 
 
 def _fridge(rng, color) -> FurnitureModel:
     w, d, h = rng.uniform(0.7, 0.85), 0.7, rng.uniform(1.7, 1.9)
     door = _door(w, h - 0.04, _shade(color, 0.95), 0.02)
-    door = Articulation(door.parts, door.joint, (-w / 2, d / 2 - 0.024, 0.02), door.axis, door.joint_range)
+    door = Articulation(
+        door.parts, door.joint, (-w / 2, d / 2 - 0.024, 0.02), door.axis, door.joint_range
+    )
     return FurnitureModel(w, d, h, (_carcass(w, d, h, color),), (), door, clearance=0.9)
 
 
 def _microwave(rng, color) -> FurnitureModel:
     w, d, h = rng.uniform(0.45, 0.55), 0.36, 0.3
     door = _door(w, h - 0.02, DARK, 0.01, swing=1.6)
-    door = Articulation(door.parts, door.joint, (-w / 2, d / 2 - 0.024, 0.01), door.axis, door.joint_range)
+    door = Articulation(
+        door.parts, door.joint, (-w / 2, d / 2 - 0.024, 0.01), door.axis, door.joint_range
+    )
     return FurnitureModel(w, d, h, (_carcass(w, d, h, color),), (), door, clearance=0.5)
 
 
 def _drawer(rng, color) -> FurnitureModel:
     w, d, h = rng.uniform(0.7, 1.0), 0.5, rng.uniform(0.75, 0.95)
     front = box(w / 2 - 0.02, 0.015, 0.14, at=(0, 0, 0), color=_shade(color, 0.85))
-    tray = box(w / 2 - 0.04, d / 2 - 0.04, 0.1, at=(0, -d / 2 + 0.04, -0.02), color=_shade(color, 0.7))
+    tray = box(
+        w / 2 - 0.04, d / 2 - 0.04, 0.1, at=(0, -d / 2 + 0.04, -0.02), color=_shade(color, 0.7)
+    )
     knob = box(0.05, 0.015, 0.015, at=(0, 0.03, 0.0), color=STEEL)
-    slide = Articulation((front, tray, knob), "prismatic", (0, d / 2 - 0.015, h - 0.18), (0, 1, 0), 0.36)
+    slide = Articulation(
+        (front, tray, knob), "prismatic", (0, d / 2 - 0.015, h - 0.18), (0, 1, 0), 0.36
+    )
     lower = box(w / 2, d / 2 - 0.03, (h - 0.34) / 2, at=(0, -0.03, (h - 0.34) / 2), color=color)
     top = box(w / 2, d / 2, 0.02, at=(0, 0, h - 0.02), color=color)
-    sides = tuple(box(0.02, d / 2 - 0.03, 0.16, at=(sx * (w / 2 - 0.02), -0.03, h - 0.2), color=color) for sx in (-1, 1))
+    sides = tuple(
+        box(0.02, d / 2 - 0.03, 0.16, at=(sx * (w / 2 - 0.02), -0.03, h - 0.2), color=color)
+        for sx in (-1, 1)
+    )
     return FurnitureModel(w, d, h, (lower, top, *sides), (_top(w, d, h),), slide, clearance=0.8)
 
 
 def _safe(rng, color) -> FurnitureModel:
     s = rng.uniform(0.4, 0.5)
     door = _door(s - 0.04, s - 0.06, _shade(color, 0.8), 0.03, swing=1.6)
-    door = Articulation(door.parts, door.joint, (-s / 2 + 0.02, s / 2 - 0.024, 0.03), door.axis, door.joint_range)
-    return FurnitureModel(s, s, s, (_carcass(s, s, s, color),), (_top(s, s, s),), door, clearance=0.7)
+    door = Articulation(
+        door.parts, door.joint, (-s / 2 + 0.02, s / 2 - 0.024, 0.03), door.axis, door.joint_range
+    )
+    return FurnitureModel(
+        s, s, s, (_carcass(s, s, s, color),), (_top(s, s, s),), door, clearance=0.7
+    )
 
 
 def _lid(w, d, thickness, color, z, *, swing=1.75) -> Articulation:
@@ -191,7 +223,9 @@ def _lid(w, d, thickness, color, z, *, swing=1.75) -> Articulation:
 def _laundry_hamper(rng, color) -> FurnitureModel:
     w, d, h = rng.uniform(0.4, 0.5), 0.4, rng.uniform(0.55, 0.65)
     body = box(w / 2, d / 2, (h - 0.03) / 2, at=(0, 0, (h - 0.03) / 2), color=color)
-    return FurnitureModel(w, d, h, (body,), (), _lid(w, d, 0.03, _shade(color, 0.8), h - 0.03), clearance=0.6)
+    return FurnitureModel(
+        w, d, h, (body,), (), _lid(w, d, 0.03, _shade(color, 0.8), h - 0.03), clearance=0.6
+    )
 
 
 def _toilet(rng, color) -> FurnitureModel:
@@ -213,7 +247,9 @@ Builder = Callable[[np.random.Generator, Color], FurnitureModel]
 FURNITURE_MODELS: dict[str, Builder] = {
     "counter": lambda r, c: _block(r.uniform(1.2, 2.4), 0.6, 0.9, c, clearance=0.6),
     "dining_table": lambda r, c: _table(r.uniform(1.0, 1.6), r.uniform(0.8, 1.0), 0.75, c),
-    "kitchen_island": lambda r, c: _block(r.uniform(1.2, 1.8), r.uniform(0.7, 0.9), 0.9, c, clearance=0.6),
+    "kitchen_island": lambda r, c: _block(
+        r.uniform(1.2, 1.8), r.uniform(0.7, 0.9), 0.9, c, clearance=0.6
+    ),
     "shelf": lambda r, c: _shelves(r.uniform(0.8, 1.2), 0.35, (0.05, 0.5, 0.95, 1.4), c),
     "chair": lambda r, c: _seat(0.45, 0.45, 0.45, 0.9, c, arms=False),
     "sofa": lambda r, c: _seat(r.uniform(1.6, 2.2), 0.85, 0.42, 0.8, c),
@@ -221,7 +257,9 @@ FURNITURE_MODELS: dict[str, Builder] = {
     "coffee_table": lambda r, c: _table(r.uniform(0.9, 1.2), r.uniform(0.5, 0.6), 0.45, c),
     "tv_stand": lambda r, c: _tv_stand(r, c),
     "side_table": lambda r, c: _table(0.5, 0.5, 0.6, c),
-    "bookshelf": lambda r, c: _shelves(r.uniform(0.8, 1.2), 0.35, (0.05, 0.45, 0.85, 1.25, 1.65), c),
+    "bookshelf": lambda r, c: _shelves(
+        r.uniform(0.8, 1.2), 0.35, (0.05, 0.45, 0.85, 1.25, 1.65), c
+    ),
     "bed": lambda r, c: _bed(r, c),
     "nightstand": lambda r, c: _block(0.5, 0.45, 0.55, c, clearance=0.5),
     "desk": lambda r, c: _table(r.uniform(1.1, 1.5), 0.65, 0.75, c),
@@ -286,7 +324,9 @@ def _sink(rng, color) -> FurnitureModel:
 def _stool(color) -> FurnitureModel:
     seat = cylinder(0.18, 0.025, at=(0, 0, 0.625), color=color)
     leg = cylinder(0.03, 0.3, at=(0, 0, 0.3), color=DARK)
-    return FurnitureModel(0.36, 0.36, 0.65, (seat, leg), (Surface(-0.1, 0.1, -0.1, 0.1, 0.65),), clearance=0.3)
+    return FurnitureModel(
+        0.36, 0.36, 0.65, (seat, leg), (Surface(-0.1, 0.1, -0.1, 0.1, 0.65),), clearance=0.3
+    )
 
 
 def furniture_model(furniture_type: str, rng: np.random.Generator, color: Color) -> FurnitureModel:
@@ -308,5 +348,7 @@ def furniture_model(furniture_type: str, rng: np.random.Generator, color: Color)
     try:
         builder = FURNITURE_MODELS[furniture_type]
     except KeyError:
-        raise KeyError(f"unknown furniture type {furniture_type!r}; valid: {sorted(FURNITURE_MODELS)}") from None
+        raise KeyError(
+            f"unknown furniture type {furniture_type!r}; valid: {sorted(FURNITURE_MODELS)}"
+        ) from None
     return builder(rng, color)

@@ -17,7 +17,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial.transform import Rotation
 
-from envs.scenes.furniture import FurnitureModel, Surface, furniture_model
+from envs.scenes.furniture import FurnitureModel, furniture_model
 from envs.scenes.objects import OBJECT_MODELS, object_parts
 from envs.scenes.parts import Part
 
@@ -58,7 +58,8 @@ ROOM_PLANS: dict[str, dict] = {
             ("microwave", 1, 1, "on_counter"),
         ],
         "objects": "mug cup bowl plate pan pot kettle bottle wine_bottle salt_shaker apple tomato "
-        "potato bread egg dish_sponge spray_bottle soap_bottle credit_card key_chain cell_phone book vase",
+        "potato bread egg dish_sponge spray_bottle soap_bottle credit_card key_chain cell_phone "
+        "book vase",
     },
     "living_room": {
         "size": (4.5, 8.0),
@@ -74,8 +75,9 @@ ROOM_PLANS: dict[str, dict] = {
             ("safe", 0, 1, "wall"),
             ("desk", 0, 1, "wall"),
         ],
-        "objects": "remote_control book laptop cell_phone credit_card key_chain watch cd vase statue "
-        "candle pillow teddy_bear basketball box tissue_box alarm_clock mug bottle wine_bottle pen pencil",
+        "objects": "remote_control book laptop cell_phone credit_card key_chain watch cd vase "
+        "statue candle pillow teddy_bear basketball box tissue_box alarm_clock mug bottle "
+        "wine_bottle pen pencil",
     },
     "bedroom": {
         "size": (3.5, 6.0),
@@ -90,7 +92,8 @@ ROOM_PLANS: dict[str, dict] = {
             ("laundry_hamper", 0, 1, "wall"),
             ("cabinet", 0, 1, "wall"),
         ],
-        "objects": "pillow teddy_bear book laptop cell_phone alarm_clock credit_card key_chain watch cd pen "
+        "objects": "pillow teddy_bear book laptop cell_phone alarm_clock credit_card key_chain "
+        "watch cd pen "
         "pencil basketball box tissue_box candle mug statue remote_control towel",
     },
     "bathroom": {
@@ -104,14 +107,17 @@ ROOM_PLANS: dict[str, dict] = {
             ("cabinet", 0, 1, "wall"),
             ("stool", 0, 1, "center"),
         ],
-        "objects": "soap_bar soap_bottle spray_bottle toilet_paper towel dish_sponge tissue_box candle "
+        "objects": "soap_bar soap_bottle spray_bottle toilet_paper towel dish_sponge tissue_box "
+        "candle "
         "cell_phone credit_card key_chain watch bottle cup vase book",
     },
 }
 ROOM_TYPES: tuple[str, ...] = tuple(ROOM_PLANS)
 
 WOODS = np.array([[0.55, 0.38, 0.22], [0.72, 0.55, 0.36], [0.35, 0.24, 0.15], [0.85, 0.78, 0.65]])
-PAINTS = np.array([[0.9, 0.88, 0.8], [0.75, 0.82, 0.88], [0.85, 0.78, 0.7], [0.7, 0.8, 0.7], [0.92, 0.85, 0.85]])
+PAINTS = np.array(
+    [[0.9, 0.88, 0.8], [0.75, 0.82, 0.88], [0.85, 0.78, 0.7], [0.7, 0.8, 0.7], [0.92, 0.85, 0.85]]
+)
 FLOORS = np.array([[0.6, 0.45, 0.3], [0.45, 0.45, 0.48], [0.75, 0.7, 0.62], [0.35, 0.28, 0.22]])
 
 
@@ -303,16 +309,18 @@ def _try_scene(room_type: str, seed: int, rng: np.random.Generator) -> SceneSpec
     furniture = _place_furniture(plan["furniture"], width, depth, rng)
     if furniture is None:
         return None
-    scene = SceneSpec(
-        room_type, seed, width, depth, _color(FLOORS, rng), tuple(_color(PAINTS, rng) for _ in range(4)),
-        tuple(furniture), (), (), {},
-    )  # fmt: skip
+    walls = tuple(_color(PAINTS, rng) for _ in range(4))
+    floor = _color(FLOORS, rng)
+    scene = SceneSpec(room_type, seed, width, depth, floor, walls, tuple(furniture), (), (), {})
     if not _layout_navigable(scene):
         return None
     objects, placements = _place_objects(scene, plan["objects"].split(), rng)
     if len(objects) < 15:
         return None
-    openness = {f.name: (0.0 if rng.random() < 0.75 else float(rng.uniform(0.3, 0.6))) for f in scene.openables()}
+    openness = {
+        f.name: (0.0 if rng.random() < 0.75 else float(rng.uniform(0.3, 0.6)))
+        for f in scene.openables()
+    }
     return replace(scene, objects=tuple(objects), placements=tuple(placements), openness=openness)
 
 
@@ -326,7 +334,9 @@ def _place_furniture(plan, width, depth, rng) -> list[FurnitureSpec] | None:
     for furniture_type, low, high, where in plan:
         for _ in range(int(rng.integers(low, high + 1))):
             index = counts.get(furniture_type, 0)
-            spec = _place_one(furniture_type, f"{furniture_type}_{index}", where, placed, width, depth, rng)
+            spec = _place_one(
+                furniture_type, f"{furniture_type}_{index}", where, placed, width, depth, rng
+            )
             if spec is None:
                 if index < low:
                     return None
@@ -342,7 +352,11 @@ def _attach(placed: list[FurnitureSpec], spec: FurnitureSpec) -> list[FurnitureS
         return [*placed, spec]
     out = []
     for f in placed:
-        if f.object_type == "counter" and abs(f.model.height - spec.z) < 1e-9 and _overlaps(f.footprint(), spec.footprint()):
+        if (
+            f.object_type == "counter"
+            and abs(f.model.height - spec.z) < 1e-9
+            and _overlaps(f.footprint(), spec.footprint())
+        ):
             w = spec.model.width
             s = f.model.surfaces[0]
             f = replace(f, model=replace(f.model, surfaces=(replace(s, x0=s.x0 + w + 0.05),)))
@@ -354,7 +368,16 @@ WALL_YAWS = (0.0, math.pi, -math.pi / 2, math.pi / 2)  # against south, north, w
 
 
 def _place_one(furniture_type, name, where, placed, width, depth, rng) -> FurnitureSpec | None:
-    model = furniture_model(furniture_type, rng, _color(WOODS if furniture_type not in ("fridge", "toilet", "bathtub", "sink_vanity", "microwave") else PAINTS, rng))
+    model = furniture_model(
+        furniture_type,
+        rng,
+        _color(
+            WOODS
+            if furniture_type not in ("fridge", "toilet", "bathtub", "sink_vanity", "microwave")
+            else PAINTS,
+            rng,
+        ),
+    )
     for _ in range(40):
         spec = _candidate(furniture_type, name, where, model, placed, width, depth, rng)
         if spec is not None and _fits(spec, placed, width, depth):
@@ -362,7 +385,9 @@ def _place_one(furniture_type, name, where, placed, width, depth, rng) -> Furnit
     return None
 
 
-def _candidate(furniture_type, name, where, model, placed, width, depth, rng) -> FurnitureSpec | None:
+def _candidate(
+    furniture_type, name, where, model, placed, width, depth, rng
+) -> FurnitureSpec | None:
     w, d = model.width, model.depth
     if where == "on_counter":
         counters = [f for f in placed if f.object_type == "counter"]
@@ -423,7 +448,12 @@ def free_floor(scene: SceneSpec, *, radius: float = AGENT_RADIUS) -> np.ndarray:
     xs = (np.arange(nx) + 0.5) * GRID_STEP
     ys = (np.arange(ny) + 0.5) * GRID_STEP
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
-    free = (gx >= radius) & (gy >= radius) & (gx <= scene.width - radius) & (gy <= scene.depth - radius)
+    free = (
+        (gx >= radius)
+        & (gy >= radius)
+        & (gx <= scene.width - radius)
+        & (gy <= scene.depth - radius)
+    )
     for f in scene.furniture:
         x0, y0, x1, y1 = f.footprint()
         dx = np.maximum(np.maximum(x0 - gx, gx - x1), 0)
@@ -511,12 +541,20 @@ def sample_placement(
         supports += _floor_regions(scene)
     hx, hy, hz = spec.half_extents
     reach = math.hypot(hx, hy)
-    supports = [s for s in supports if s.clear_height >= 2 * hz and min(s.x1 - s.x0, s.y1 - s.y0) > 2 * reach]
+    supports = [
+        s
+        for s in supports
+        if s.clear_height >= 2 * hz and min(s.x1 - s.x0, s.y1 - s.y0) > 2 * reach
+    ]
     if not supports:
         return None
     areas = np.array([s.area for s in supports])
-    blockers = [(p, o) for p, o in zip(placements, others, strict=True)] + [(p, None) for p in avoid]
-    floor_blocks = [f.footprint() for f in scene.furniture] + [f.front_zone() for f in scene.openables()]
+    blockers = [(p, o) for p, o in zip(placements, others, strict=True)] + [
+        (p, None) for p in avoid
+    ]
+    floor_blocks = [f.footprint() for f in scene.furniture] + [
+        f.front_zone() for f in scene.openables()
+    ]
     for _ in range(tries):
         s = supports[int(rng.choice(len(supports), p=areas / areas.sum()))]
         x = float(rng.uniform(s.x0 + reach, s.x1 - reach))

@@ -59,7 +59,10 @@ OBJECT_MODELS: dict[str, ObjectModel] = {
     "pen": _m(lambda c: (cylinder(0.007, 0.075, color=c, lying=True),), (0.1, 0.2, 0.7, 1)),
     "pencil": _m(lambda c: (box(0.085, 0.005, 0.005, color=c),), (0.95, 0.8, 0.1, 1)),
     "cell_phone": _m(
-        lambda c: (box(0.036, 0.072, 0.005, color=c), box(0.03, 0.062, 0.001, at=(0, 0, 0.005), color=DARK)),
+        lambda c: (
+            box(0.036, 0.072, 0.005, color=c),
+            box(0.03, 0.062, 0.001, at=(0, 0, 0.005), color=DARK),
+        ),
         (0.3, 0.3, 0.35, 1),
     ),
     "remote_control": _m(lambda c: (box(0.025, 0.09, 0.011, color=c),), (0.15, 0.15, 0.15, 1)),
@@ -77,14 +80,20 @@ OBJECT_MODELS: dict[str, ObjectModel] = {
         (0.55, 0.56, 0.6, 1),
     ),
     "mug": _m(
-        lambda c: (cylinder(0.042, 0.05, color=c), box(0.012, 0.006, 0.03, at=(0.052, 0, 0), color=c)),
+        lambda c: (
+            cylinder(0.042, 0.05, color=c),
+            box(0.012, 0.006, 0.03, at=(0.052, 0, 0), color=c),
+        ),
         (0.9, 0.9, 0.85, 1),
     ),
     "cup": _m(lambda c: (cylinder(0.035, 0.045, color=c),), (0.3, 0.6, 0.9, 1)),
     "bowl": _m(lambda c: (cylinder(0.08, 0.03, color=c),), (0.85, 0.55, 0.2, 1)),
     "plate": _m(lambda c: (cylinder(0.12, 0.01, color=c),), (0.95, 0.95, 0.95, 1)),
     "pan": _m(
-        lambda c: (cylinder(0.12, 0.02, color=c), box(0.1, 0.015, 0.01, at=(0.21, 0, 0.01), color=DARK)),
+        lambda c: (
+            cylinder(0.12, 0.02, color=c),
+            box(0.1, 0.015, 0.01, at=(0.21, 0, 0.01), color=DARK),
+        ),
         (0.2, 0.2, 0.22, 1),
     ),
     "pot": _m(
@@ -96,28 +105,46 @@ OBJECT_MODELS: dict[str, ObjectModel] = {
         (0.65, 0.65, 0.7, 1),
     ),
     "kettle": _m(
-        lambda c: (cylinder(0.08, 0.09, color=c), box(0.04, 0.012, 0.012, at=(0.11, 0, 0.03), color=c)),
+        lambda c: (
+            cylinder(0.08, 0.09, color=c),
+            box(0.04, 0.012, 0.012, at=(0.11, 0, 0.03), color=c),
+        ),
         (0.8, 0.1, 0.1, 1),
     ),
     "bottle": _m(
-        lambda c: (cylinder(0.035, 0.08, color=c), cylinder(0.014, 0.035, at=(0, 0, 0.115), color=c)),
+        lambda c: (
+            cylinder(0.035, 0.08, color=c),
+            cylinder(0.014, 0.035, at=(0, 0, 0.115), color=c),
+        ),
         (0.2, 0.7, 0.4, 1),
     ),
     "wine_bottle": _m(
-        lambda c: (cylinder(0.04, 0.1, color=c), cylinder(0.014, 0.05, at=(0, 0, 0.15), color=DARK)),
+        lambda c: (
+            cylinder(0.04, 0.1, color=c),
+            cylinder(0.014, 0.05, at=(0, 0, 0.15), color=DARK),
+        ),
         (0.1, 0.3, 0.15, 1),
     ),
     "spray_bottle": _m(
-        lambda c: (box(0.04, 0.025, 0.08, color=c), box(0.02, 0.035, 0.02, at=(0, 0.01, 0.1), color=WHITE)),
+        lambda c: (
+            box(0.04, 0.025, 0.08, color=c),
+            box(0.02, 0.035, 0.02, at=(0, 0.01, 0.1), color=WHITE),
+        ),
         (0.2, 0.5, 0.9, 1),
     ),
     "soap_bottle": _m(
-        lambda c: (cylinder(0.03, 0.065, color=c), cylinder(0.008, 0.02, at=(0, 0, 0.085), color=WHITE)),
+        lambda c: (
+            cylinder(0.03, 0.065, color=c),
+            cylinder(0.008, 0.02, at=(0, 0, 0.085), color=WHITE),
+        ),
         (0.9, 0.5, 0.7, 1),
     ),
     "soap_bar": _m(lambda c: (box(0.045, 0.03, 0.015, color=c),), (0.95, 0.85, 0.6, 1)),
     "salt_shaker": _m(
-        lambda c: (cylinder(0.02, 0.035, color=WHITE), cylinder(0.021, 0.008, at=(0, 0, 0.043), color=c)),
+        lambda c: (
+            cylinder(0.02, 0.035, color=WHITE),
+            cylinder(0.021, 0.008, at=(0, 0, 0.043), color=c),
+        ),
         (0.7, 0.7, 0.72, 1),
     ),
     "apple": _m(lambda c: (sphere(0.04, color=c),), (0.8, 0.1, 0.1, 1)),
@@ -126,7 +153,10 @@ OBJECT_MODELS: dict[str, ObjectModel] = {
     "bread": _m(lambda c: (box(0.13, 0.06, 0.055, color=c),), (0.8, 0.6, 0.3, 1)),
     "egg": _m(lambda c: (sphere(0.025, color=c),), (0.98, 0.95, 0.88, 1)),
     "tissue_box": _m(
-        lambda c: (box(0.12, 0.06, 0.05, color=c), box(0.04, 0.02, 0.01, at=(0, 0, 0.055), color=WHITE)),
+        lambda c: (
+            box(0.12, 0.06, 0.05, color=c),
+            box(0.04, 0.02, 0.01, at=(0, 0, 0.055), color=WHITE),
+        ),
         (0.4, 0.7, 0.8, 1),
     ),
     "toilet_paper": _m(lambda c: (cylinder(0.055, 0.05, color=c),), (0.97, 0.97, 0.97, 1)),
@@ -136,7 +166,10 @@ OBJECT_MODELS: dict[str, ObjectModel] = {
         (0.3, 0.4, 0.8, 1),
     ),
     "alarm_clock": _m(
-        lambda c: (box(0.06, 0.03, 0.05, color=c), box(0.045, 0.001, 0.035, at=(0, -0.031, 0), color=WHITE)),
+        lambda c: (
+            box(0.06, 0.03, 0.05, color=c),
+            box(0.045, 0.001, 0.035, at=(0, -0.031, 0), color=WHITE),
+        ),
         (0.9, 0.3, 0.2, 1),
     ),
     "statue": _m(
@@ -153,13 +186,18 @@ OBJECT_MODELS: dict[str, ObjectModel] = {
     "box": _m(lambda c: (box(0.15, 0.15, 0.12, color=c),), (0.7, 0.55, 0.35, 1), "any"),
     "towel": _m(lambda c: (box(0.2, 0.12, 0.02, color=c),), (0.3, 0.7, 0.7, 1)),
     "dish_sponge": _m(
-        lambda c: (box(0.05, 0.035, 0.012, color=c), box(0.05, 0.035, 0.005, at=(0, 0, 0.017), color=DARK)),
+        lambda c: (
+            box(0.05, 0.035, 0.012, color=c),
+            box(0.05, 0.035, 0.005, at=(0, 0, 0.017), color=DARK),
+        ),
         (0.95, 0.85, 0.2, 1),
     ),
 }
 
 if set(OBJECT_MODELS) != set(PICKUPABLE_TYPES):  # the catalogue and the class table must agree
-    raise RuntimeError(f"catalogue/class table mismatch: {set(OBJECT_MODELS) ^ set(PICKUPABLE_TYPES)}")
+    raise RuntimeError(
+        f"catalogue/class table mismatch: {set(OBJECT_MODELS) ^ set(PICKUPABLE_TYPES)}"
+    )
 
 
 def object_parts(

@@ -59,7 +59,12 @@ def box(hx: float, hy: float, hz: float, *, at=(0.0, 0.0, 0.0), color=(0.6, 0.6,
 
 
 def cylinder(
-    radius: float, half_height: float, *, at=(0.0, 0.0, 0.0), color=(0.6, 0.6, 0.6, 1.0), lying=False
+    radius: float,
+    half_height: float,
+    *,
+    at=(0.0, 0.0, 0.0),
+    color=(0.6, 0.6, 0.6, 1.0),
+    lying=False,
 ) -> Part:
     """A cylinder part, upright (axis z) or ``lying`` along x."""
     orientation = ALONG_X if lying else IDENTITY

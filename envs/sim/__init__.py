@@ -5,4 +5,14 @@ from envs.sim.camera import Camera
 from envs.sim.core import MAX_OBJECTS, MAX_OPENABLES, RearrangeSim
 from envs.sim.world import AgentPose, World
 
-__all__ = ["ACTIONS", "ACTION_INDEX", "MAX_OBJECTS", "MAX_OPENABLES", "AgentPose", "Camera", "RearrangeSim", "World", "action_index"]
+__all__ = [
+    "ACTIONS",
+    "ACTION_INDEX",
+    "MAX_OBJECTS",
+    "MAX_OPENABLES",
+    "AgentPose",
+    "Camera",
+    "RearrangeSim",
+    "World",
+    "action_index",
+]

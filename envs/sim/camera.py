@@ -81,4 +81,10 @@ class Camera:
         """Whether each world point projects inside the image, in front of the camera."""
         uvz = self.project(points, eye, yaw, pitch)
         u, v, z = uvz[:, 0], uvz[:, 1], uvz[:, 2]
-        return (z > NEAR) & (u >= -0.5) & (u <= self.width - 0.5) & (v >= -0.5) & (v <= self.height - 0.5)
+        return (
+            (z > NEAR)
+            & (u >= -0.5)
+            & (u <= self.width - 0.5)
+            & (v >= -0.5)
+            & (v <= self.height - 0.5)
+        )

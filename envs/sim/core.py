@@ -22,7 +22,12 @@ __all__ = ["MAX_OBJECTS", "MAX_OPENABLES", "RearrangeSim"]
 
 MAX_OBJECTS = 40
 MAX_OPENABLES = 8
-MOVES = {"move_ahead": 0, "move_left": 1, "move_back": 2, "move_right": 3}  # quarter turns from heading
+MOVES = {
+    "move_ahead": 0,
+    "move_left": 1,
+    "move_back": 2,
+    "move_right": 3,
+}  # quarter turns from heading
 STEPS = ((1, 0), (0, 1), (-1, 0), (0, -1))  # grid step per heading index
 
 
@@ -194,7 +199,9 @@ class RearrangeSim:
                 ep.visited.add((i, j))
             return True
         if name in ("rotate_left", "rotate_right"):
-            ep.agent = replace(agent, yaw_index=(agent.yaw_index + (1 if name == "rotate_left" else -1)) % 4)
+            ep.agent = replace(
+                agent, yaw_index=(agent.yaw_index + (1 if name == "rotate_left" else -1)) % 4
+            )
             return True
         if name in ("look_up", "look_down"):
             pitch = agent.pitch_index + (1 if name == "look_down" else -1)
@@ -227,10 +234,18 @@ class RearrangeSim:
         if world.held is not None:
             return False
         eye = self._episode.agent.eye()
-        candidates = [k for k in self._visible_objects() if world.objects[k].object_type == object_type]
+        candidates = [
+            k for k in self._visible_objects() if world.objects[k].object_type == object_type
+        ]
         if not candidates:
             return False
-        nearest = min(candidates, key=lambda k: (np.linalg.norm(np.asarray(world.placements[k].position) - eye), world.objects[k].name))
+        nearest = min(
+            candidates,
+            key=lambda k: (
+                np.linalg.norm(np.asarray(world.placements[k].position) - eye),
+                world.objects[k].name,
+            ),
+        )
         world.hold(nearest)
         return True
 
@@ -243,7 +258,9 @@ class RearrangeSim:
         eye = agent.eye()
         points = world.sample_points(index, goal)
         near = np.linalg.norm(points[0] - eye) <= VISIBILITY_DISTANCE
-        seen = self.camera.in_view(points, eye, agent.yaw, agent.pitch) & world.visible_points(eye, points, target=None)
+        seen = self.camera.in_view(points, eye, agent.yaw, agent.pitch) & world.visible_points(
+            eye, points, target=None
+        )
         if near and seen.any():
             world.place(index, goal)
             return M.poses_equal(self._goal_pose(index), world.object_pose(index))
@@ -253,7 +270,11 @@ class RearrangeSim:
     def _open(self, openable_type: str) -> bool:
         ep, world = self._episode, self.world
         visible = set(self._visible_openables())
-        order = [name for name in ep.open_order if world.openables[self._openable_index(name)].object_type == openable_type]
+        order = [
+            name
+            for name in ep.open_order
+            if world.openables[self._openable_index(name)].object_type == openable_type
+        ]
         changed = [n for n in order if abs(world.openness[n] - ep.task.goal_openness[n]) > 0.2]
         for name in changed + [n for n in order if n not in changed]:
             index = self._openable_index(name)
@@ -277,7 +298,10 @@ class RearrangeSim:
     def _begin_unshuffle(self) -> None:
         ep, world, task = self._episode, self.world, self._episode.task
         ep.walkthrough_metrics = M.walkthrough_metrics(
-            seen=ep.seen, scored=self._scored_names(), visited_cells=len(ep.visited), reachable_cells=max(ep.reachable_cells, 1)
+            seen=ep.seen,
+            scored=self._scored_names(),
+            visited_cells=len(ep.visited),
+            reachable_cells=max(ep.reachable_cells, 1),
         )
         world.set_state(task.start_placements, task.start_openness)
         ep.phase = 1
@@ -288,7 +312,9 @@ class RearrangeSim:
         ep.toggles = {}
         for f in world.openables:
             start, goal = task.start_openness[f.name], task.goal_openness[f.name]
-            ep.toggles[f.name] = (start, goal) if abs(start - goal) > 1e-9 else (start, _other_openness(start, rng))
+            ep.toggles[f.name] = (
+                (start, goal) if abs(start - goal) > 1e-9 else (start, _other_openness(start, rng))
+            )
         ep.open_order = [f.name for f in world.openables]
         rng.shuffle(ep.open_order)
 
@@ -331,7 +357,9 @@ class RearrangeSim:
         total = len(self._scored_names())
         before = len(ep.seen)
         objects, openables = self.world.visible(ep.agent)
-        names = [self.world.objects[k].name for k in objects] + [self.world.openables[k].name for k in openables]
+        names = [self.world.objects[k].name for k in objects] + [
+            self.world.openables[k].name for k in openables
+        ]
         ep.seen.update(names)
         return 5.0 * (len(ep.seen) - before) / total
 
@@ -346,7 +374,11 @@ class RearrangeSim:
         ep = self._episode
         rgb, depth, seg = self.world.render(ep.agent)
         self._sight_reward = self._track_seen() if ep.phase == 0 and not ep.finished else 0.0
-        held = -1 if self.world.held is None else CLASS_INDEX[self.world.objects[self.world.held].object_type]
+        held = (
+            -1
+            if self.world.held is None
+            else CLASS_INDEX[self.world.objects[self.world.held].object_type]
+        )
         obs = {
             "rgb": rgb,
             "depth": depth,

@@ -48,7 +48,9 @@ class AgentPose:
         return PITCHES[self.pitch_index]
 
     def eye(self) -> np.ndarray:
-        return np.array([(self.i + 0.5) * GRID_STEP, (self.j + 0.5) * GRID_STEP, CAMERA_HEIGHTS[self.standing]])
+        return np.array(
+            [(self.i + 0.5) * GRID_STEP, (self.j + 0.5) * GRID_STEP, CAMERA_HEIGHTS[self.standing]]
+        )
 
 
 class World:
@@ -86,9 +88,13 @@ class World:
             self.openables = scene.openables()
             self._static_free = free_floor(scene)
             self._object_bodies = np.array([self.built.object_ids[o.name] for o in self.objects])
-            self._openable_bodies = np.array([self.built.furniture_ids[f.name] for f in self.openables], int)
+            self._openable_bodies = np.array(
+                [self.built.furniture_ids[f.name] for f in self.openables], int
+            )
             n = len(self.built.body_names)
-            self.body_object = np.full(n + 1, -1, np.int64)  # segmentation value + 1 -> object index
+            self.body_object = np.full(
+                n + 1, -1, np.int64
+            )  # segmentation value + 1 -> object index
             self.body_object[self._object_bodies + 1] = np.arange(len(self.objects))
             self.body_openable = np.full(n + 1, -1, np.int64)
             self.body_openable[self._openable_bodies + 1] = np.arange(len(self.openables))
@@ -113,14 +119,20 @@ class World:
         if self.held == index:
             self.held = None
         p.resetBasePositionAndOrientation(
-            int(self._object_bodies[index]), placement.position, placement.quaternion(), physicsClientId=self.client
+            int(self._object_bodies[index]),
+            placement.position,
+            placement.quaternion(),
+            physicsClientId=self.client,
         )
 
     def hold(self, index: int) -> None:
         """Take object ``index`` into the agent's hand (its body leaves the scene)."""
         self.held = index
         p.resetBasePositionAndOrientation(
-            int(self._object_bodies[index]), HIDDEN_POSITION, (0, 0, 0, 1), physicsClientId=self.client
+            int(self._object_bodies[index]),
+            HIDDEN_POSITION,
+            (0, 0, 0, 1),
+            physicsClientId=self.client,
         )
 
     def set_open(self, name: str, value: float) -> None:
@@ -159,12 +171,25 @@ class World:
     def object_pose(self, index: int, *, hand: np.ndarray | None = None) -> ObjectPose:
         spec = self.objects[index]
         placement = self.placements[index]
-        position = tuple(float(v) for v in (hand if (self.held == index and hand is not None) else placement.position))
-        return ObjectPose(spec.name, spec.object_type, position, placement.quaternion(), spec.half_extents, None, True)
+        position = tuple(
+            float(v)
+            for v in (hand if (self.held == index and hand is not None) else placement.position)
+        )
+        return ObjectPose(
+            spec.name,
+            spec.object_type,
+            position,
+            placement.quaternion(),
+            spec.half_extents,
+            None,
+            True,
+        )
 
     def openable_pose(self, index: int) -> ObjectPose:
         f = self.openables[index]
-        return ObjectPose(f.name, f.object_type, (f.x, f.y, f.z), (0, 0, 0, 1), None, self.openness[f.name], False)
+        return ObjectPose(
+            f.name, f.object_type, (f.x, f.y, f.z), (0, 0, 0, 1), None, self.openness[f.name], False
+        )
 
     def poses(self, *, hand: np.ndarray | None = None) -> list[ObjectPose]:
         """Scored poses of every pickupable and openable, in a fixed order."""
@@ -190,7 +215,9 @@ class World:
         return rgba[..., :3].copy(), self.camera.linear_depth(zbuffer), seg
 
     def openable_distance(self, index: int, eye: np.ndarray) -> float:
-        (x0, y0, z0), (x1, y1, z1) = p.getAABB(int(self._openable_bodies[index]), -1, physicsClientId=self.client)
+        (x0, y0, z0), (x1, y1, z1) = p.getAABB(
+            int(self._openable_bodies[index]), -1, physicsClientId=self.client
+        )
         nearest = np.clip(eye, (x0, y0, z0), (x1, y1, z1))
         return float(np.linalg.norm(nearest - eye))
 
@@ -198,7 +225,15 @@ class World:
         """Points of object ``index``'s box that count for visibility: centre and shrunk corners."""
         placement = placement or self.placements[index]
         spec = self.objects[index]
-        pose = ObjectPose(spec.name, spec.object_type, placement.position, placement.quaternion(), spec.half_extents, None, True)
+        pose = ObjectPose(
+            spec.name,
+            spec.object_type,
+            placement.position,
+            placement.quaternion(),
+            spec.half_extents,
+            None,
+            True,
+        )
         centre = np.asarray(placement.position)
         corners = centre + 0.7 * (obb_corners(pose) - centre)
         return np.vstack([centre, corners])
@@ -209,9 +244,13 @@ class World:
         zs = f.z + np.array([0.25, 0.5, 0.75]) * f.model.height
         return np.array([[front[0], front[1], z] for z in zs])
 
-    def visible_points(self, eye: np.ndarray, points: np.ndarray, *, target: int | None) -> np.ndarray:
+    def visible_points(
+        self, eye: np.ndarray, points: np.ndarray, *, target: int | None
+    ) -> np.ndarray:
         """Which points a ray from ``eye`` reaches unblocked (or hits ``target`` body first)."""
-        results = p.rayTestBatch([eye.tolist()] * len(points), points.tolist(), physicsClientId=self.client)
+        results = p.rayTestBatch(
+            [eye.tolist()] * len(points), points.tolist(), physicsClientId=self.client
+        )
         ok = np.zeros(len(points), bool)
         for k, (body, _, fraction, _, _) in enumerate(results):
             ok[k] = body == -1 or fraction > 0.995 or (target is not None and body == target)
@@ -232,7 +271,8 @@ class World:
             points: sample points of the target (the first is its centre).
             reachable: bool grid of cells the agent may stand on.
             target: the body the rays may hit (``None`` when the target is absent, e.g. a goal).
-            distance: ``"centre"`` measures reach to ``points[0]``; ``"nearest"`` to the nearest point.
+            distance: ``"centre"`` measures reach to ``points[0]``; ``"nearest"`` to the
+                nearest point.
             first_only: stop at the first pose found (an existence test).
 
         Returns:
@@ -276,7 +316,12 @@ class World:
         eye = pose.eye()
         centres = np.array([pl.position for pl in self.placements])
         near = np.flatnonzero(np.linalg.norm(centres - eye, axis=1) <= VISIBILITY_DISTANCE)
-        objects = [int(k) for k in near if k != self.held and self._sees(pose, self.sample_points(int(k)), self.body_of_object(int(k)))]
+        objects = [
+            int(k)
+            for k in near
+            if k != self.held
+            and self._sees(pose, self.sample_points(int(k)), self.body_of_object(int(k)))
+        ]
         openables = [
             k
             for k in range(len(self.openables))
@@ -301,9 +346,15 @@ class World:
         eye = pose.eye()
         ahead = np.array([math.cos(pose.yaw), math.sin(pose.yaw), 0.0])
         hit = p.rayTest(eye.tolist(), (eye + ahead * 1.0).tolist(), physicsClientId=self.client)[0]
-        reach = (hit[2] * 1.0 if hit[0] != -1 else 1.0) - math.hypot(half_extents[0], half_extents[1]) - 0.02
+        reach = (
+            (hit[2] * 1.0 if hit[0] != -1 else 1.0)
+            - math.hypot(half_extents[0], half_extents[1])
+            - 0.02
+        )
         point = eye + ahead * max(min(0.5, reach), 0.0)
         down = p.rayTest(point.tolist(), [point[0], point[1], -0.5], physicsClientId=self.client)[0]
         z = down[3][2] if down[0] != -1 else 0.0
         support = self.built.body_names[down[0]] if down[0] != -1 else "floor"
-        return Placement((float(point[0]), float(point[1]), float(z + half_extents[2])), pose.yaw, support)
+        return Placement(
+            (float(point[0]), float(point[1]), float(z + half_extents[2])), pose.yaw, support
+        )

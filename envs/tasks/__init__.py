@@ -3,4 +3,12 @@
 from envs.tasks.generate import EPISODES_PER_SCENE, Task, make_task
 from envs.tasks.splits import SPLITS, TaskKey, scene_seeds, split_tasks
 
-__all__ = ["EPISODES_PER_SCENE", "SPLITS", "Task", "TaskKey", "make_task", "scene_seeds", "split_tasks"]
+__all__ = [
+    "EPISODES_PER_SCENE",
+    "SPLITS",
+    "Task",
+    "TaskKey",
+    "make_task",
+    "scene_seeds",
+    "split_tasks",
+]

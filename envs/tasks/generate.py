@@ -10,7 +10,6 @@ otherwise the next sub-seed is tried.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 from functools import cached_property, lru_cache
 
@@ -84,7 +83,9 @@ def _poses(scene: SceneSpec, placements, openness) -> list[ObjectPose]:
         for o, pl in zip(scene.objects, placements, strict=True)
     ]
     return objects + [
-        ObjectPose(f.name, f.object_type, (f.x, f.y, f.z), (0, 0, 0, 1), None, openness[f.name], False)
+        ObjectPose(
+            f.name, f.object_type, (f.x, f.y, f.z), (0, 0, 0, 1), None, openness[f.name], False
+        )
         for f in scene.openables()
     ]
 
@@ -130,7 +131,11 @@ def _make_task_cached(room_type: str, scene_seed: int, episode_index: int) -> Ta
     opened = episode_index % 2 == 1 and bool(scene.openables())
     moved = (1 - int(opened)) + episode_index // 10
     for attempt in range(MAX_ATTEMPTS):
-        seed = int(np.random.SeedSequence([scene_seed, episode_index, ROOM_TYPES.index(room_type), attempt]).generate_state(1)[0])
+        seed = int(
+            np.random.SeedSequence(
+                [scene_seed, episode_index, ROOM_TYPES.index(room_type), attempt]
+            ).generate_state(1)[0]
+        )
         task = _draw(scene, world, room_type, scene_seed, episode_index, seed, moved, opened)
         if task is not None and _valid(task, world):
             return task
@@ -150,7 +155,16 @@ def _draw(scene, world, room_type, scene_seed, episode_index, seed, moved, opene
     for k in chosen:
         others = [o for m, o in enumerate(scene.objects) if m != k]
         current = [pl for m, pl in enumerate(placements) if m != k]
-        new = sample_placement(scene, scene.objects[k], current, others, rng, avoid=list(scene.placements), tries=60, floor=True)
+        new = sample_placement(
+            scene,
+            scene.objects[k],
+            current,
+            others,
+            rng,
+            avoid=list(scene.placements),
+            tries=60,
+            floor=True,
+        )
         if new is None:
             return None
         placements[k] = new
@@ -162,7 +176,8 @@ def _draw(scene, world, room_type, scene_seed, episode_index, seed, moved, opene
     i, j = cells[int(rng.integers(len(cells)))]
     return Task(
         room_type, scene_seed, episode_index, seed, (int(i), int(j)), int(rng.integers(4)),
-        tuple(placements), openness, tuple(scene.objects[k].name for k in sorted(chosen)), changed_openables,
+        tuple(placements), openness, tuple(scene.objects[k].name for k in sorted(chosen)),
+        changed_openables,
     )  # fmt: skip
 
 
@@ -188,25 +203,39 @@ def _valid(task: Task, world: World) -> bool:
         return False
     names = [o.name for o in scene.objects]
     openable_names = [f.name for f in scene.openables()]
-    for state, placements, openness in (("goal", scene.placements, scene.openness), ("start", task.start_placements, task.start_openness)):
+    for state, placements, openness in (
+        ("goal", scene.placements, scene.openness),
+        ("start", task.start_placements, task.start_openness),
+    ):
         world.set_state(placements, openness)
         reachable = world.reachable(*task.start_cell)
         if not reachable.any():
             return False
         for name in task.moved:
             k = names.index(name)
-            if not world.interactable_poses(world.sample_points(k), reachable, target=world.body_of_object(k), first_only=True):
+            if not world.interactable_poses(
+                world.sample_points(k), reachable, target=world.body_of_object(k), first_only=True
+            ):
                 return False
             if state == "start":
                 world.hold(k)  # the goal must be visible with the object out of the way
-                ok = world.interactable_poses(world.sample_points(k, scene.placements[k]), reachable, target=None, first_only=True)
+                ok = world.interactable_poses(
+                    world.sample_points(k, scene.placements[k]),
+                    reachable,
+                    target=None,
+                    first_only=True,
+                )
                 world.place(k, placements[k])
                 if not ok:
                     return False
         for name in task.opened:
             k = openable_names.index(name)
-            if not world.interactable_poses(world.openable_points(k), reachable, target=world.body_of_openable(k), distance="nearest", first_only=True):
+            if not world.interactable_poses(
+                world.openable_points(k),
+                reachable,
+                target=world.body_of_openable(k),
+                distance="nearest",
+                first_only=True,
+            ):
                 return False
     return True
-
-

@@ -10,7 +10,7 @@ change counts.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 
@@ -57,7 +57,7 @@ def scene_seeds(split: str) -> list[tuple[str, int]]:
     return [(room_type, seed) for room_type in ROOM_TYPES for seed in SPLITS[split]]
 
 
-@lru_cache(maxsize=None)
+@cache
 def split_tasks(split: str) -> tuple[TaskKey, ...]:
     """Every task of ``split`` in the canonical evaluation order.
 

@@ -51,7 +51,15 @@ class TestGridPathActions:
         cells = [(3, 2), (3, 3), (2, 3)]  # +x, +y, -x
         goal = AgentPose(2, 3, yaw_index=3, pitch_index=2, standing=False)
         actions = grid_path_actions(agent, cells, goal)
-        assert actions == ["move_right", "move_ahead", "move_left", "rotate_left", "rotate_left", "look_down", "crouch"]
+        assert actions == [
+            "move_right",
+            "move_ahead",
+            "move_left",
+            "rotate_left",
+            "rotate_left",
+            "look_down",
+            "crouch",
+        ]
 
 
 class TestRandomAgent:
