@@ -23,23 +23,22 @@ from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.patches import Circle, FancyArrowPatch, Patch, Rectangle
 
-matplotlib.use("Agg")
-
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.lines import Line2D  # noqa: E402
-from matplotlib.patches import Circle, FancyArrowPatch, Patch, Rectangle  # noqa: E402
-
-from envs.classes import CLASS_KIND, CLASSES  # noqa: E402
-from envs.scenes.layout import AGENT_RADIUS, GRID_STEP  # noqa: E402
-from envs.sim.core import RearrangeSim  # noqa: E402
-from envs.tasks import EPISODES_PER_SCENE, SPLITS, Task, make_task, scene_seeds  # noqa: E402
+from envs.classes import CLASS_INDEX, CLASS_KIND, CLASSES
+from envs.scenes.layout import AGENT_RADIUS, GRID_STEP
+from envs.sim.core import RearrangeSim
+from envs.tasks import EPISODES_PER_SCENE, SPLITS, Task, make_task, scene_seeds
 
 __all__ = ["class_colors", "main", "parse_args", "render_episode_pngs"]
 
 FILES = ("walkthrough_start.png", "unshuffle_start.png", "plan.png")
 MAX_LEGEND = 18
+FREE_FLOOR = (1.0, 0.96, 0.80, 1.0)  # RGBA of navigable cells in the plan
 _KEYS = ("split", "scene", "episode", "out", "width", "height")
 _USAGE = (
     "usage: python -m envs.show split=val scene=0 episode=3 out=DIR [width=224] [height=224]\n"
@@ -140,11 +139,19 @@ def _task_title(task: Task) -> str:
     )
 
 
+def _figure(size: tuple[float, float]) -> Figure:
+    """A figure drawn by the Agg canvas, outside pyplot (no global backend change)."""
+    fig = Figure(figsize=size)
+    FigureCanvasAgg(fig)
+    return fig
+
+
 # -- phase views -------------------------------------------------------------------------------
 def _phase_figure(obs: dict, title: str, path: Path) -> None:
     rgb, depth = obs["rgb"], obs["depth"]
     semantic = obs["privileged"]["semantic"]
-    fig, axes = plt.subplots(1, 3, figsize=(15.5, 4.6), gridspec_kw={"width_ratios": [1, 1.2, 1]})
+    fig = _figure((15.5, 4.6))
+    axes = fig.subplots(1, 3, gridspec_kw={"width_ratios": [1, 1.2, 1]})
     axes[0].imshow(rgb, interpolation="nearest")
     axes[0].set_title("RGB")
 
@@ -176,25 +183,23 @@ def _phase_figure(obs: dict, title: str, path: Path) -> None:
     fig.suptitle(f"{title}\npose (relative): {np.array2string(pose, precision=2)}", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=100, bbox_inches="tight")
-    plt.close(fig)
 
 
 # -- plan --------------------------------------------------------------------------------------
 def _plan_figure(task: Task, free: np.ndarray, title: str, path: Path) -> None:
     scene = task.scene
     colors = class_colors()
-    class_of = {name: k for k, name in enumerate(CLASSES)}
     size = 8.0
     aspect = scene.depth / scene.width
-    fig, ax = plt.subplots(figsize=(size + 3.0, max(size * aspect, 4.0) + 1.0))
+    fig = _figure((size + 3.0, max(size * aspect, 4.0) + 1.0))
+    ax = fig.subplots()
 
+    floor = np.zeros((*free.T.shape, 4))
+    floor[free.T] = FREE_FLOOR
     ax.imshow(
-        np.where(free.T, 1.0, np.nan),
+        floor,
         extent=(0, free.shape[0] * GRID_STEP, 0, free.shape[1] * GRID_STEP),
         origin="lower",
-        cmap="Greens",
-        vmin=0,
-        vmax=4,
         interpolation="nearest",
         zorder=0,
     )
@@ -209,7 +214,7 @@ def _plan_figure(task: Task, free: np.ndarray, title: str, path: Path) -> None:
                 (x0, y0),
                 x1 - x0,
                 y1 - y0,
-                facecolor=(*colors[class_of[f.object_type]], 0.55),
+                facecolor=(*colors[CLASS_INDEX[f.object_type]], 0.55),
                 edgecolor="red" if changed else "0.2",
                 lw=2.5 if changed else 0.8,
                 hatch="///" if f.openable else None,
@@ -237,7 +242,7 @@ def _plan_figure(task: Task, free: np.ndarray, title: str, path: Path) -> None:
         x, y, _ = goal.position
         edge = "red" if spec.name in moved else "k"
         ax.plot(
-            x, y, "o", ms=6, mfc=colors[class_of[spec.object_type]], mec=edge, mew=1.2, zorder=7
+            x, y, "o", ms=6, mfc=colors[CLASS_INDEX[spec.object_type]], mec=edge, mew=1.2, zorder=7
         )
 
     for spec, start, goal in zip(
@@ -259,13 +264,16 @@ def _plan_figure(task: Task, free: np.ndarray, title: str, path: Path) -> None:
                     shrinkA=4,
                     shrinkB=4,
                     zorder=8,
-                )  # fmt: skip
+                )
             )
+        right, up = gx >= sx, gy >= sy  # label on the side the arrow leaves from
         ax.annotate(
             f"{spec.name}\n{start.support} (z {sz:.2f}) -> {goal.support} (z {gz:.2f})",
             (sx, sy),
-            xytext=(6, 6),
+            xytext=(-6 if right else 6, -6 if up else 6),
             textcoords="offset points",
+            ha="right" if right else "left",
+            va="top" if up else "bottom",
             fontsize=7,
             color="darkred",
             zorder=12,
@@ -273,25 +281,25 @@ def _plan_figure(task: Task, free: np.ndarray, title: str, path: Path) -> None:
         )
 
     (i, j), yaw = task.start_cell, task.start_yaw_index * math.pi / 2
-    ax_, ay = (i + 0.5) * GRID_STEP, (j + 0.5) * GRID_STEP
-    ax.add_patch(Circle((ax_, ay), AGENT_RADIUS, fc="royalblue", ec="k", alpha=0.6, zorder=10))
+    cx, cy = (i + 0.5) * GRID_STEP, (j + 0.5) * GRID_STEP
+    ax.add_patch(Circle((cx, cy), AGENT_RADIUS, fc="royalblue", ec="k", alpha=0.6, zorder=10))
     ax.add_patch(
         FancyArrowPatch(
-            (ax_, ay),
-            (ax_ + 0.45 * math.cos(yaw), ay + 0.45 * math.sin(yaw)),
+            (cx, cy),
+            (cx + 0.45 * math.cos(yaw), cy + 0.45 * math.sin(yaw)),
             arrowstyle="-|>",
             mutation_scale=18,
             lw=2.2,
             color="navy",
             zorder=11,
-        )  # fmt: skip
+        )
     )
 
     legend = [
         Patch(facecolor="0.8", edgecolor="0.2", label="furniture footprint"),
         Patch(facecolor="0.8", edgecolor="0.2", hatch="///", label="openable"),
         Patch(facecolor="0.8", edgecolor="red", lw=2.5, label="changed openable (goal->start)"),
-        Patch(facecolor=matplotlib.colormaps["Greens"](0.25), label="free floor (goal state)"),
+        Patch(facecolor=FREE_FLOOR, label="free floor (goal state)"),
         Line2D([], [], marker="o", ls="", mfc="0.7", mec="k", label="pickupable at goal"),
         Line2D(
             [], [], marker="X", ls="", mfc="red", mec="k", ms=9, label="moved: shuffled position"
@@ -308,7 +316,6 @@ def _plan_figure(task: Task, free: np.ndarray, title: str, path: Path) -> None:
     ax.set_title(f"{title}\nroom {scene.width:.2f} x {scene.depth:.2f} m", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=100, bbox_inches="tight")
-    plt.close(fig)
 
 
 # -- command line ------------------------------------------------------------------------------

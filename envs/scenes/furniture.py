@@ -9,6 +9,7 @@ joint whose position is ``openness * joint_range``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
@@ -144,7 +145,7 @@ def _seat(w, d, seat_h, back_h, color, *, arms=True) -> FurnitureModel:
     return FurnitureModel(w, d, back_h, tuple(parts), (seat,), clearance=0.5)
 
 
-def _door(w, h, color, z0=0.0, *, swing=1.75) -> Articulation:
+def _door(w, h, color, z0=0.0, *, swing=math.pi / 2) -> Articulation:
     """A door hinged on the left front edge, swinging out to ``+y``."""
     panel = box(w / 2, 0.012, h / 2, at=(w / 2, 0.012, h / 2), color=color)
     handle = box(0.012, 0.02, 0.05, at=(w - 0.06, 0.04, h / 2), color=STEEL)
@@ -162,7 +163,7 @@ def _cabinet(rng, color) -> FurnitureModel:
         door.parts, door.joint, (-w / 2, d / 2 - 0.024, 0.02), door.axis, door.joint_range
     )
     return FurnitureModel(
-        w, d, h, (_carcass(w, d, h, color),), (_top(w, d, h),), door, clearance=0.8
+        w, d, h, (_carcass(w, d, h, color),), (_top(w, d, h),), door, clearance=max(0.8, w + 0.05)
     )
 
 
@@ -177,7 +178,7 @@ def _fridge(rng, color) -> FurnitureModel:
 
 def _microwave(rng, color) -> FurnitureModel:
     w, d, h = rng.uniform(0.45, 0.55), 0.36, 0.3
-    door = _door(w, h - 0.02, DARK, 0.01, swing=1.6)
+    door = _door(w, h - 0.02, DARK, 0.01)
     door = Articulation(
         door.parts, door.joint, (-w / 2, d / 2 - 0.024, 0.01), door.axis, door.joint_range
     )
@@ -205,7 +206,7 @@ def _drawer(rng, color) -> FurnitureModel:
 
 def _safe(rng, color) -> FurnitureModel:
     s = rng.uniform(0.4, 0.5)
-    door = _door(s - 0.04, s - 0.06, _shade(color, 0.8), 0.03, swing=1.6)
+    door = _door(s - 0.04, s - 0.06, _shade(color, 0.8), 0.03)
     door = Articulation(
         door.parts, door.joint, (-s / 2 + 0.02, s / 2 - 0.024, 0.03), door.axis, door.joint_range
     )
@@ -214,10 +215,20 @@ def _safe(rng, color) -> FurnitureModel:
     )
 
 
-def _lid(w, d, thickness, color, z, *, swing=1.75) -> Articulation:
-    """A lid hinged along the back top edge, opening upwards."""
-    plate = box(w / 2, d / 2, thickness / 2, at=(0, d / 2, thickness / 2), color=color)
-    return Articulation((plate,), "revolute", (0, -d / 2, z), (1, 0, 0), swing)
+def _lid(w, d, thickness, color, z, *, swing=math.pi / 2) -> Articulation:
+    """A lid hinged one thickness in from the back top edge, opening upwards.
+
+    At 90 degrees the plate stands up in front of the hinge, so it never
+    reaches the wall behind.
+    """
+    plate = box(
+        w / 2,
+        d / 2 - thickness / 2,
+        thickness / 2,
+        at=(0, d / 2 - thickness / 2, thickness / 2),
+        color=color,
+    )
+    return Articulation((plate,), "revolute", (0, -d / 2 + thickness, z), (1, 0, 0), swing)
 
 
 def _laundry_hamper(rng, color) -> FurnitureModel:
@@ -233,7 +244,7 @@ def _toilet(rng, color) -> FurnitureModel:
     tank = box(w / 2, 0.1, 0.2, at=(0, -d / 2 + 0.1, 0.6), color=color)
     bowl = box(0.17, d / 2 - 0.1, 0.2, at=(0, 0.1, 0.2), color=color)
     lid = _lid(0.34, d - 0.22, 0.03, _shade(color, 0.92), 0.4)
-    lid = Articulation(lid.parts, lid.joint, (0, -d / 2 + 0.2, 0.4), lid.axis, 1.57)
+    lid = Articulation(lid.parts, lid.joint, (0, -d / 2 + 0.2, 0.4), lid.axis, lid.joint_range)
     tank_top = Surface(-w / 2 + 0.04, w / 2 - 0.04, -d / 2 + 0.03, -d / 2 + 0.17, 0.8)
     return FurnitureModel(w, d, 0.8, (tank, bowl), (tank_top,), lid, clearance=0.6)
 

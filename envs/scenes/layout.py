@@ -183,7 +183,8 @@ class FurnitureSpec:
         return self.rect(-w, w, -d, d)
 
     def front_zone(self) -> tuple[float, float, float, float]:
-        w, d = self.model.width / 2, self.model.depth / 2
+        """Floor kept free in front, for standing and for doors to swing (5 cm wider)."""
+        w, d = self.model.width / 2 + 0.05, self.model.depth / 2
         return self.rect(-w, w, d, d + self.model.clearance)
 
     def surfaces(self) -> list[WorldSurface]:
@@ -288,7 +289,7 @@ def make_scene(room_type: str, seed: int) -> SceneSpec:
     return _make_scene_cached(room_type, int(seed))
 
 
-@lru_cache(maxsize=64)
+@lru_cache(maxsize=160)  # all 120 canonical scenes fit
 def _make_scene_cached(room_type: str, seed: int) -> SceneSpec:
     for attempt in range(MAX_ATTEMPTS):
         rng = np.random.default_rng([seed, attempt, ROOM_TYPES.index(room_type)])

@@ -43,7 +43,18 @@ class Camera:
         )
 
     def projection_matrix(self) -> list[float]:
-        return p.computeProjectionMatrixFOV(self.fov_deg, self.width / self.height, NEAR, FAR)
+        """pybullet's projection, shifted so the rendered principal point matches ``intrinsics``.
+
+        TinyRenderer samples pixel ``(u, v)`` half a pixel off the OpenGL
+        convention; the shift (measured against ray tests, see
+        ``tests/envs/sim/test_camera.py``) makes back-projection with ``K`` exact.
+        """
+        matrix = list(
+            p.computeProjectionMatrixFOV(self.fov_deg, self.width / self.height, NEAR, FAR)
+        )
+        matrix[8] += 1.0 / self.width
+        matrix[9] += 1.0 / self.height
+        return matrix
 
     @staticmethod
     def axes(yaw: float, pitch: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

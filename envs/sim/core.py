@@ -224,10 +224,10 @@ class RearrangeSim:
         return self._open(name.removeprefix("open_by_type_"))
 
     def _visible_objects(self) -> list[int]:
-        return self.world.visible(self._episode.agent)[0]
+        return self.world.visible_objects(self._episode.agent)
 
     def _visible_openables(self) -> list[int]:
-        return self.world.visible(self._episode.agent)[1]
+        return self.world.visible_openables(self._episode.agent)
 
     def _pickup(self, object_type: str) -> bool:
         world = self.world
@@ -264,7 +264,7 @@ class RearrangeSim:
         if near and seen.any():
             world.place(index, goal)
             return M.poses_equal(self._goal_pose(index), world.object_pose(index))
-        world.place(index, world.drop_point(agent, world.objects[index].half_extents))
+        world.place(index, world.drop_point(agent, index))
         return False
 
     def _open(self, openable_type: str) -> bool:

@@ -313,22 +313,29 @@ class World:
             Indices of visible pickupables (centre within 1.5 m) and of visible
             openables (nearest point within 1.5 m).
         """
+        return self.visible_objects(pose), self.visible_openables(pose)
+
+    def visible_objects(self, pose: AgentPose) -> list[int]:
+        """Visible pickupables whose box centre is within 1.5 m of the camera."""
         eye = pose.eye()
         centres = np.array([pl.position for pl in self.placements])
         near = np.flatnonzero(np.linalg.norm(centres - eye, axis=1) <= VISIBILITY_DISTANCE)
-        objects = [
+        return [
             int(k)
             for k in near
             if k != self.held
             and self._sees(pose, self.sample_points(int(k)), self.body_of_object(int(k)))
         ]
-        openables = [
+
+    def visible_openables(self, pose: AgentPose) -> list[int]:
+        """Visible openables whose nearest point is within 1.5 m of the camera."""
+        eye = pose.eye()
+        return [
             k
             for k in range(len(self.openables))
             if self.openable_distance(k, eye) <= VISIBILITY_DISTANCE
             and self._sees(pose, self.openable_points(k), self.body_of_openable(k))
         ]
-        return objects, openables
 
     def _sees(self, pose: AgentPose, points: np.ndarray, body: int) -> bool:
         eye = pose.eye()
@@ -341,20 +348,61 @@ class World:
     def body_of_openable(self, index: int) -> int:
         return int(self._openable_bodies[index])
 
-    def drop_point(self, pose: AgentPose, half_extents) -> Placement:
-        """Where a held object lands when released without snapping: on what is ahead."""
+    def drop_point(self, pose: AgentPose, index: int) -> Placement:
+        """Where a held object lands when released without snapping: on what is ahead.
+
+        The object falls straight down at a point up to 0.5 m ahead (short of
+        any wall or furniture in the way) and rests on the highest thing under
+        its footprint, so it never sinks into a neighbour.
+        """
+        half_extents = self.objects[index].half_extents
         eye = pose.eye()
         ahead = np.array([math.cos(pose.yaw), math.sin(pose.yaw), 0.0])
-        hit = p.rayTest(eye.tolist(), (eye + ahead * 1.0).tolist(), physicsClientId=self.client)[0]
-        reach = (
-            (hit[2] * 1.0 if hit[0] != -1 else 1.0)
-            - math.hypot(half_extents[0], half_extents[1])
-            - 0.02
-        )
+        hit = p.rayTest(eye.tolist(), (eye + ahead).tolist(), physicsClientId=self.client)[0]
+        radius = math.hypot(half_extents[0], half_extents[1])
+        reach = (hit[2] if hit[0] != -1 else 1.0) - radius - 0.02
         point = eye + ahead * max(min(0.5, reach), 0.0)
-        down = p.rayTest(point.tolist(), [point[0], point[1], -0.5], physicsClientId=self.client)[0]
-        z = down[3][2] if down[0] != -1 else 0.0
-        support = self.built.body_names[down[0]] if down[0] != -1 else "floor"
-        return Placement(
-            (float(point[0]), float(point[1]), float(z + half_extents[2])), pose.yaw, support
+        side = np.array([-ahead[1], ahead[0], 0.0])
+        offsets = [(0, 0), (1, 1), (1, -1), (-1, 1), (-1, -1)]
+        starts = [
+            point + a * half_extents[0] * ahead + b * half_extents[1] * side for a, b in offsets
+        ]
+        ends = [[s[0], s[1], -0.5] for s in starts]
+        hits = p.rayTestBatch([s.tolist() for s in starts], ends, physicsClientId=self.client)
+        body, z = max(
+            ((h[0], h[3][2]) for h in hits if h[0] != -1), key=lambda bz: bz[1], default=(-1, 0.0)
         )
+        name = self.built.body_names[body] if body != -1 else "floor"
+        support = "floor" if name == "structure" else name
+        landing = (float(point[0]), float(point[1]), float(z + half_extents[2]))
+        return self._settle(index, Placement(landing, pose.yaw, support))
+
+    def _settle(self, index: int, placement: Placement) -> Placement:
+        """Rest a dropped object on top of any body it overlaps (neighbours the rays missed)."""
+        body = self.body_of_object(index)
+        half_height = self.objects[index].half_extents[2]
+        x, y, z = placement.position
+        support = placement.support
+        for _ in range(4):
+            p.resetBasePositionAndOrientation(
+                body, (x, y, z), placement.quaternion(), physicsClientId=self.client
+            )
+            hit = [
+                other for other in range(len(self.built.body_names)) if self._overlap(body, other)
+            ]
+            if not hit:
+                break
+            tops = [(p.getAABB(o, -1, physicsClientId=self.client)[1][2], o) for o in hit]
+            top, other = max(tops)
+            z, support = top + half_height + 1e-3, self.built.body_names[other]
+        p.resetBasePositionAndOrientation(
+            body, HIDDEN_POSITION, (0, 0, 0, 1), physicsClientId=self.client
+        )
+        return Placement((x, y, z), placement.yaw, support)
+
+    def _overlap(self, body: int, other: int) -> bool:
+        # a direct query per body: without stepping, pybullet's broadphase is stale
+        if other == body:
+            return False
+        contacts = p.getClosestPoints(body, other, 0.0, physicsClientId=self.client)
+        return any(c[8] < -1e-3 for c in contacts)

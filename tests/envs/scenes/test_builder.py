@@ -105,7 +105,9 @@ class TestBodies:
         scene = make_scene(room_type, 2)
         built = build_scene(scene, client)
         for o, pl in zip(scene.objects, scene.placements, strict=True):
-            low, high = (np.asarray(v) for v in p.getAABB(built.object_ids[o.name], physicsClientId=client))
+            low, high = (
+                np.asarray(v) for v in p.getAABB(built.object_ids[o.name], physicsClientId=client)
+            )
             rot = np.abs(Rotation.from_euler("z", pl.yaw).as_matrix())
             half = rot @ np.asarray(o.half_extents)
             centre = np.asarray(pl.position)
@@ -115,11 +117,15 @@ class TestBodies:
             assert high[2] == pytest.approx(centre[2] + o.half_extents[2], abs=5e-3), o.name
             # turned back to yaw 0 the box is tight on every axis
             body = built.object_ids[o.name]
-            p.resetBasePositionAndOrientation(body, pl.position, (0, 0, 0, 1), physicsClientId=client)
+            p.resetBasePositionAndOrientation(
+                body, pl.position, (0, 0, 0, 1), physicsClientId=client
+            )
             low, high = p.getAABB(body, physicsClientId=client)
             np.testing.assert_allclose(low, centre - o.half_extents, atol=5e-3, err_msg=o.name)
             np.testing.assert_allclose(high, centre + o.half_extents, atol=5e-3, err_msg=o.name)
-            p.resetBasePositionAndOrientation(body, pl.position, pl.quaternion(), physicsClientId=client)
+            p.resetBasePositionAndOrientation(
+                body, pl.position, pl.quaternion(), physicsClientId=client
+            )
 
     @pytest.mark.parametrize("room_type", ROOM_TYPES)
     def test_objects_penetrate_nothing(self, client, room_type):

@@ -67,7 +67,9 @@ class TestAxes:
         right, down, forward = Camera.axes(yaw, pitch)
         frame = np.stack([right, down, forward])
         np.testing.assert_allclose(frame @ frame.T, np.eye(3), atol=1e-12)
-        np.testing.assert_allclose(np.cross(right, down), forward, atol=1e-12)  # x right, y down, z fwd
+        np.testing.assert_allclose(
+            np.cross(right, down), forward, atol=1e-12
+        )  # x right, y down, z fwd
         assert right[2] == pytest.approx(0.0, abs=1e-12)  # no roll
 
     def test_conventions(self):
@@ -165,7 +167,9 @@ class TestRenderedDepth:
         pts = _unproject(camera, us, vs, depth[vs, us], eye, yaw, pitch)
         dist = np.linalg.norm(pts - eye, axis=1)
         ends = eye + (pts - eye) / dist[:, None] * (dist[:, None] + 2.0)
-        hits = p.rayTestBatch([eye.tolist()] * len(pts), ends.tolist(), physicsClientId=world.client)
+        hits = p.rayTestBatch(
+            [eye.tolist()] * len(pts), ends.tolist(), physicsClientId=world.client
+        )
         hit = np.array([h[2] for h in hits]) * (dist + 2.0)
         return hit - dist
 
