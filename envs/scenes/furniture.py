@@ -17,14 +17,11 @@ from typing import Literal
 import numpy as np
 
 from envs.classes import FURNITURE_TYPES, OPENABLE_TYPES
-from envs.scenes.parts import Part, box, cylinder
+from envs.scenes.parts import DARK, METAL, WHITE, Part, box, cylinder
 
 __all__ = ["FURNITURE_MODELS", "Articulation", "FurnitureModel", "Surface", "furniture_model"]
 
 Color = tuple[float, float, float, float]
-DARK = (0.12, 0.12, 0.13, 1.0)
-WHITE = (0.93, 0.93, 0.92, 1.0)
-STEEL = (0.78, 0.8, 0.82, 1.0)
 
 
 @dataclass(frozen=True)
@@ -148,7 +145,7 @@ def _seat(w, d, seat_h, back_h, color, *, arms=True) -> FurnitureModel:
 def _door(w, h, color, z0=0.0, *, swing=math.pi / 2) -> Articulation:
     """A door hinged on the left front edge, swinging out to ``+y``."""
     panel = box(w / 2, 0.012, h / 2, at=(w / 2, 0.012, h / 2), color=color)
-    handle = box(0.012, 0.02, 0.05, at=(w - 0.06, 0.04, h / 2), color=STEEL)
+    handle = box(0.012, 0.02, 0.05, at=(w - 0.06, 0.04, h / 2), color=METAL)
     return Articulation((panel, handle), "revolute", (-w / 2, 0.0, z0), (0, 0, 1), swing)
 
 
@@ -191,7 +188,7 @@ def _drawer(rng, color) -> FurnitureModel:
     tray = box(
         w / 2 - 0.04, d / 2 - 0.04, 0.1, at=(0, -d / 2 + 0.04, -0.02), color=_shade(color, 0.7)
     )
-    knob = box(0.05, 0.015, 0.015, at=(0, 0.03, 0.0), color=STEEL)
+    knob = box(0.05, 0.015, 0.015, at=(0, 0.03, 0.0), color=METAL)
     slide = Articulation(
         (front, tray, knob), "prismatic", (0, d / 2 - 0.015, h - 0.18), (0, 1, 0), 0.36
     )
@@ -326,7 +323,7 @@ def _sink(rng, color) -> FurnitureModel:
     w = rng.uniform(0.8, 1.2)
     body = _block(w, 0.5, 0.85, color)
     basin = cylinder(0.17, 0.005, at=(0, 0, 0.855), color=WHITE)
-    tap = box(0.015, 0.05, 0.06, at=(0, -0.2, 0.91), color=STEEL)
+    tap = box(0.015, 0.05, 0.06, at=(0, -0.2, 0.91), color=METAL)
     left = Surface(-w / 2 + 0.04, -0.22, -0.21, 0.21, 0.85)
     right = Surface(0.22, w / 2 - 0.04, -0.21, 0.21, 0.85)
     return FurnitureModel(w, 0.5, 0.97, (*body.parts, basin, tap), (left, right), clearance=0.6)

@@ -14,17 +14,13 @@ from typing import Literal
 import numpy as np
 
 from envs.classes import PICKUPABLE_TYPES
-from envs.scenes.parts import Part, box, cylinder, recentre, scale_parts, sphere
+from envs.scenes.parts import DARK, METAL, WHITE, Part, box, cylinder, recentre, scale_parts, sphere
 
 __all__ = ["OBJECT_MODELS", "SCALE_RANGE", "ObjectModel", "object_parts"]
 
 SCALE_RANGE = (0.85, 1.15)
 Placement = Literal["surface", "floor", "any"]
 Color = tuple[float, float, float, float]
-
-DARK = (0.1, 0.1, 0.12, 1.0)
-WHITE = (0.92, 0.92, 0.9, 1.0)
-METAL = (0.7, 0.72, 0.75, 1.0)
 
 
 @dataclass(frozen=True)

@@ -14,10 +14,25 @@ from typing import Literal
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-__all__ = ["Part", "box", "cylinder", "sphere", "parts_bounds", "recentre", "scale_parts"]
+__all__ = [
+    "DARK",
+    "METAL",
+    "WHITE",
+    "Part",
+    "box",
+    "cylinder",
+    "sphere",
+    "parts_bounds",
+    "recentre",
+    "scale_parts",
+]
 
 Shape = Literal["box", "cylinder", "sphere"]
 IDENTITY = (0.0, 0.0, 0.0, 1.0)
+# Colours of the non-coloured parts (screens, handles, porcelain) shared by all models.
+DARK = (0.1, 0.1, 0.12, 1.0)
+WHITE = (0.93, 0.93, 0.92, 1.0)
+METAL = (0.75, 0.77, 0.8, 1.0)
 # A cylinder lying along the local x axis.
 ALONG_X = tuple(Rotation.from_euler("y", 90, degrees=True).as_quat())
 
