@@ -223,20 +223,14 @@ class RearrangeSim:
             return self._pickup(name.removeprefix("pickup_"))
         return self._open(name.removeprefix("open_by_type_"))
 
-    def _visible_objects(self) -> list[int]:
-        return self.world.visible_objects(self._episode.agent)
-
-    def _visible_openables(self) -> list[int]:
-        return self.world.visible_openables(self._episode.agent)
-
     def _pickup(self, object_type: str) -> bool:
         world = self.world
         if world.held is not None:
             return False
-        eye = self._episode.agent.eye()
-        candidates = [
-            k for k in self._visible_objects() if world.objects[k].object_type == object_type
-        ]
+        agent = self._episode.agent
+        eye = agent.eye()
+        visible = world.visible_objects(agent)
+        candidates = [k for k in visible if world.objects[k].object_type == object_type]
         if not candidates:
             return False
         nearest = min(
@@ -263,13 +257,13 @@ class RearrangeSim:
         )
         if near and seen.any():
             world.place(index, goal)
-            return M.poses_equal(self._goal_pose(index), world.object_pose(index))
+            return M.poses_equal(self._goal_poses()[index], world.object_pose(index))
         world.place(index, world.drop_point(agent, index))
         return False
 
     def _open(self, openable_type: str) -> bool:
         ep, world = self._episode, self.world
-        visible = set(self._visible_openables())
+        visible = set(world.visible_openables(ep.agent))
         order = [
             name
             for name in ep.open_order
@@ -320,9 +314,6 @@ class RearrangeSim:
 
     def _scored_names(self) -> list[str]:
         return [o.name for o in self.world.objects] + [f.name for f in self.world.openables]
-
-    def _goal_pose(self, index: int):
-        return self._goal_poses()[index]
 
     def _goal_poses(self):
         return self._episode.task.goal_poses
