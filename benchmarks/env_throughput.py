@@ -1,45 +1,65 @@
-"""Env steps per second under random actions versus the raw pybullet render rate.
+"""Simulator, torchrl env and batched torchrl env steps per second, against the render rate.
 
 Prints JSON lines ``{"bench": "env_throughput", "name", "value", "unit", ...}``:
 
 - ``render_fps``: bare ``p.getCameraImage`` calls at the benchmark resolution
   with TinyRenderer, the same view/projection matrices and flags as
-  :meth:`envs.sim.world.World.render`, over the agent poses the random run
-  visited (the frames the env rendered);
-- ``env_steps_per_s``: :meth:`envs.RearrangeSim.step` with actions drawn
-  uniformly from every action, the env reset to another episode of the same
-  scene when an episode ends (reset time is counted);
-- ``env_over_render``: ``env_steps_per_s / render_fps``, the share of the bare
-  render rate the whole env keeps (1.0 would mean zero overhead beyond
-  rendering).
+  :meth:`envs.sim.world.World.render`, over the agent poses the core run
+  visited (the frames the simulator rendered);
+- ``core_steps_per_s``: :meth:`envs.RearrangeSim.step` with actions drawn
+  uniformly from every action, reset to another episode of the same scene
+  when an episode ends (reset time is counted); ``env_steps_per_s`` is the
+  same figure under its earlier name;
+- ``env_over_render``: ``core_steps_per_s / render_fps`` (1.0 would mean zero
+  overhead beyond rendering);
+- ``torchrl_steps_per_s``: :class:`envs.RearrangeEnv` driven as a collector
+  drives it (``rand_action`` then ``step_and_maybe_reset``), on the same
+  episodes;
+- ``serial2_steps_per_s`` / ``parallel2_steps_per_s``: the same loop on
+  ``SerialEnv(2)`` / ``ParallelEnv(2)`` of that env, counting the steps of
+  both sub-envs; the ParallelEnv is :class:`envs.SleepingParallelEnv`, and
+  ``parallel2_stock_steps_per_s`` is torchrl's own, whose parent spin-polls;
+- ``torchrl_overhead``: ``1 - torchrl_steps_per_s / core_steps_per_s``;
+- ``parallel2_speedup``: ``parallel2_steps_per_s / torchrl_steps_per_s`` (and
+  ``parallel2_stock_speedup`` for the stock ParallelEnv).
 
-Both are measured in the same process, interleaved per scene in each round
-(the order of the two flips every round), on one val scene per room type;
-the figures are medians over rounds.
+Everything is measured in one process tree, interleaved per scene in each
+round (the order of the variants rotates every round), on one val scene per
+room type (two with ``--quick``); the figures are medians over rounds, ratios
+of those medians.
 
 Usage::
 
-    python benchmarks/env_throughput.py --quick   # under a minute
-    python benchmarks/env_throughput.py           # about 2-3 minutes
+    python benchmarks/env_throughput.py --quick   # under a minute and a half
+    python benchmarks/env_throughput.py           # about 4 minutes
 """
 
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import os
 import statistics
 import time
+from collections import defaultdict
 
 import numpy as np
 import pybullet as p
+import torch
+from torchrl.envs import ParallelEnv, SerialEnv
 
-from envs import ACTIONS, RearrangeSim, make_task
+from envs import ACTIONS, RearrangeEnv, RearrangeSim, SleepingParallelEnv, TaskKey
 from envs.tasks import scene_seeds
 
 BENCH = "env_throughput"
-EPISODES = 6  # distinct episodes per scene the env cycles through
-WARMUP = 25  # untimed steps per scene before the first round
+EPISODES = 6  # distinct episodes per scene every variant cycles through
+WARMUP = 25  # untimed steps per scene and variant before the first round
+VARIANTS = ("core", "torchrl", "serial2", "parallel2", "parallel2_stock")
+PARALLEL_CLASSES = {
+    "parallel2": "envs.SleepingParallelEnv",
+    "parallel2_stock": "torchrl.envs.ParallelEnv",
+}
 
 
 def _scenes(per_type: int = 1) -> list[tuple[str, int]]:
@@ -53,22 +73,23 @@ def _scenes(per_type: int = 1) -> list[tuple[str, int]]:
     return out
 
 
-class _Runner:
+class _CoreRunner:
     """One simulator on one scene, stepping random actions and recording poses."""
 
-    def __init__(self, room_type: str, seed: int, *, width: int, height: int, rng):
-        self.tasks = [make_task(room_type, seed, e) for e in range(EPISODES)]
+    def __init__(self, keys: list[TaskKey], *, width: int, height: int, rng):
+        self.tasks = [key.make() for key in keys]
         self.sim = RearrangeSim(width=width, height=height)
         self.rng = rng
         self.resets = 0
+        self.poses: list = []
         self._reset()
 
     def _reset(self) -> None:
         self.sim.reset(self.tasks[int(self.rng.integers(len(self.tasks)))])
         self.resets += 1
 
-    def env_chunk(self, steps: int) -> tuple[float, list]:
-        """Step ``steps`` random actions; the seconds taken and the poses rendered."""
+    def chunk(self, steps: int) -> tuple[float, int]:
+        """Step ``steps`` random actions; the seconds taken and the steps (poses kept)."""
         sim, rng, n = self.sim, self.rng, len(ACTIONS)
         actions = rng.integers(n, size=steps)
         poses = []
@@ -79,13 +100,14 @@ class _Runner:
             if done:
                 self._reset()
         seconds = time.perf_counter() - start
-        return seconds, poses
+        self.poses = poses
+        return seconds, steps
 
-    def render_chunk(self, poses: list) -> float:
-        """Seconds for bare ``getCameraImage`` calls at ``poses`` (World.render's arguments)."""
+    def render_chunk(self) -> tuple[float, int]:
+        """Bare ``getCameraImage`` calls at the last chunk's poses (World.render's arguments)."""
         world, camera = self.sim.world, self.sim.camera
         projection = camera.projection_matrix()
-        views = [camera.view_matrix(pose.eye(), pose.yaw, pose.pitch) for pose in poses]
+        views = [camera.view_matrix(pose.eye(), pose.yaw, pose.pitch) for pose in self.poses]
         width, height, client = camera.width, camera.height, world.client
         start = time.perf_counter()
         for view in views:
@@ -98,17 +120,55 @@ class _Runner:
                 shadow=0,
                 physicsClientId=client,
             )
-        return time.perf_counter() - start
+        return time.perf_counter() - start, len(views)
 
     def close(self) -> None:
         self.sim.close()
 
 
+class _TorchRLRunner:
+    """A torchrl env (single or batched) driven the way a collector drives it."""
+
+    def __init__(self, env, *, seed: int):
+        self.env = env
+        env.set_seed(seed)
+        self.td = env.reset()
+        self.batch = max(env.batch_size.numel(), 1)
+
+    def chunk(self, steps: int) -> tuple[float, int]:
+        """About ``steps`` env steps of random actions; the seconds and the steps taken."""
+        env, td = self.env, self.td
+        calls = max(steps // self.batch, 1)
+        start = time.perf_counter()
+        for _ in range(calls):
+            td = env.rand_action(td)
+            _, td = env.step_and_maybe_reset(td)
+        seconds = time.perf_counter() - start
+        self.td = td
+        return seconds, calls * self.batch
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def _runners(keys: list[TaskKey], *, width: int, height: int, seed: int, rng) -> dict:
+    make = functools.partial(RearrangeEnv, tasks=keys, width=width, height=height)
+    core = _CoreRunner(keys, width=width, height=height, rng=rng)
+    return {
+        "core": core,
+        "torchrl": _TorchRLRunner(make(), seed=seed),
+        "serial2": _TorchRLRunner(SerialEnv(2, make), seed=seed),
+        "parallel2": _TorchRLRunner(SleepingParallelEnv(2, make), seed=seed),
+        "parallel2_stock": _TorchRLRunner(ParallelEnv(2, make), seed=seed),
+    }
+
+
 def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
-    """Measure both rates interleaved and return the JSON records.
+    """Measure every variant interleaved and return the JSON records.
 
     Args:
-        quick: the short configuration (3 rounds of 80 steps per scene; else 7 of 200).
+        quick: the short configuration (2 scenes, 3 rounds of 60 steps per scene;
+            else 4 scenes, 5 rounds of 200).
         seed: seeds the random actions and episode choices.
         width: image width in pixels.
         height: image height in pixels.
@@ -118,43 +178,32 @@ def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
 
     Examples:
         >>> records = run(quick=True, seed=0, width=64, height=64)  # doctest: +SKIP
-        >>> [r["name"] for r in records]  # doctest: +SKIP
-        ['render_fps', 'env_steps_per_s', 'env_over_render']
+        >>> [r["name"] for r in records][:3]  # doctest: +SKIP
+        ['render_fps', 'core_steps_per_s', 'env_steps_per_s']
     """
-    rounds, steps = (3, 80) if quick else (7, 200)
-    scenes = _scenes()
+    rounds, steps = (3, 60) if quick else (5, 200)
+    scenes = _scenes()[:2] if quick else _scenes()
     rng = np.random.default_rng(seed)
-    runners = [_Runner(t, s, width=width, height=height, rng=rng) for t, s in scenes]
+    torch.manual_seed(seed)
+    per_scene: list[dict] = []
     try:
-        poses = {}
-        for k, runner in enumerate(runners):  # warm-up: caches, first frames
-            poses[k] = runner.env_chunk(WARMUP)[1]
-            runner.render_chunk(poses[k])
-        env_rates, render_rates = [], []
+        for room_type, scene_seed in scenes:
+            keys = [TaskKey("val", room_type, 0, scene_seed, e) for e in range(EPISODES)]
+            per_scene.append(_runners(keys, width=width, height=height, seed=seed, rng=rng))
+        _round(per_scene, VARIANTS, WARMUP)  # caches, first frames, worker start-up
+        rates = defaultdict(list)
         for r in range(rounds):
-            env_s = render_s = 0.0
-            env_n = render_n = 0
-            for k, runner in enumerate(runners):
-                if r % 2 == 1:  # render first: the poses of this runner's previous env chunk
-                    render_s += runner.render_chunk(poses[k])
-                    render_n += len(poses[k])
-                seconds, poses[k] = runner.env_chunk(steps)
-                env_s += seconds
-                env_n += len(poses[k])
-                if r % 2 == 0:
-                    render_s += runner.render_chunk(poses[k])
-                    render_n += len(poses[k])
-            env_rates.append(env_n / env_s)
-            render_rates.append(render_n / render_s)
+            k = r % len(VARIANTS)
+            for variant, rate in _round(per_scene, VARIANTS[k:] + VARIANTS[:k], steps).items():
+                rates[variant].append(rate)
     finally:
-        resets = sum(runner.resets for runner in runners)
-        for runner in runners:
-            runner.close()
-    env_rate, render_rate = statistics.median(env_rates), statistics.median(render_rates)
-    ratios = [e / f for e, f in zip(env_rates, render_rates, strict=True)]
+        resets = sum(runners["core"].resets for runners in per_scene)
+        for runners in per_scene:
+            for runner in runners.values():
+                runner.close()
     common = {
         "resolution": f"{width}x{height}",
-        "threads": 1,
+        "threads": torch.get_num_threads(),
         "cpus": os.cpu_count(),
         "renderer": "tiny",
         "scenes": [f"{t}/{s}" for t, s in scenes],
@@ -163,34 +212,77 @@ def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
         "quick": quick,
         "seed": seed,
     }
+    return _records(rates, resets=resets, common=common)
+
+
+def _round(per_scene: list[dict], order: tuple[str, ...], steps: int) -> dict[str, float]:
+    """One chunk of every variant on every scene; steps per second by variant.
+
+    The bare renders replay the poses of the core chunk just before them.
+    """
+    seconds, counts = defaultdict(float), defaultdict(int)
+    for runners in per_scene:
+        for variant in order:
+            s, n = runners[variant].chunk(steps)
+            seconds[variant] += s
+            counts[variant] += n
+            if variant == "core":
+                s, n = runners["core"].render_chunk()
+                seconds["render"] += s
+                counts["render"] += n
+    return {variant: counts[variant] / seconds[variant] for variant in seconds}
+
+
+def _records(rates: dict[str, list[float]], *, resets: int, common: dict) -> list[dict]:
+    median = {variant: statistics.median(values) for variant, values in rates.items()}
+
+    def record(name: str, value: float, unit: str, per_round: list[float], **extra) -> dict:
+        digits = 4 if unit == "ratio" else 2
+        return {
+            "bench": BENCH,
+            "name": name,
+            "value": round(value, digits),
+            "unit": unit,
+            "per_round": [round(v, digits) for v in per_round],
+            **extra,
+            **common,
+        }
+
+    def ratio(a: str, b: str) -> list[float]:
+        return [x / y for x, y in zip(rates[a], rates[b], strict=True)]
+
+    core = record("core_steps_per_s", median["core"], "steps/s", rates["core"], resets=resets)
     return [
-        {
-            "bench": BENCH,
-            "name": "render_fps",
-            "value": round(render_rate, 2),
-            "unit": "frames/s",
-            "per_round": [round(v, 2) for v in render_rates],
-            **common,
-        },
-        {
-            "bench": BENCH,
-            "name": "env_steps_per_s",
-            "value": round(env_rate, 2),
-            "unit": "steps/s",
-            "per_round": [round(v, 2) for v in env_rates],
-            "resets": resets,
-            "privileged": False,
-            **common,
-        },
-        {
-            "bench": BENCH,
-            "name": "env_over_render",
-            "value": round(env_rate / render_rate, 4),
-            "unit": "ratio",
-            "per_round": [round(v, 4) for v in ratios],
-            "median_of_round_ratios": round(statistics.median(ratios), 4),
-            **common,
-        },
+        record("render_fps", median["render"], "frames/s", rates["render"]),
+        core,
+        {**core, "name": "env_steps_per_s", "alias_of": "core_steps_per_s"},
+        record(
+            "env_over_render",
+            median["core"] / median["render"],
+            "ratio",
+            ratio("core", "render"),
+        ),
+        record("torchrl_steps_per_s", median["torchrl"], "steps/s", rates["torchrl"]),
+        record("serial2_steps_per_s", median["serial2"], "steps/s", rates["serial2"]),
+        record(
+            "torchrl_overhead",
+            1.0 - median["torchrl"] / median["core"],
+            "ratio",
+            [1.0 - v for v in ratio("torchrl", "core")],
+        ),
+        *[
+            record(name, value, unit, per_round, env_class=env_class)
+            for variant, env_class in PARALLEL_CLASSES.items()
+            for name, value, unit, per_round in (
+                (f"{variant}_steps_per_s", median[variant], "steps/s", rates[variant]),
+                (
+                    f"{variant}_speedup",
+                    median[variant] / median["torchrl"],
+                    "ratio",
+                    ratio(variant, "torchrl"),
+                ),
+            )
+        ],
     ]
 
 
@@ -204,7 +296,7 @@ def main(argv: list[str] | None = None) -> None:
         >>> main(["--quick"])  # doctest: +SKIP
     """
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="short run, under a minute")
+    parser.add_argument("--quick", action="store_true", help="short run, about a minute")
     parser.add_argument("--seed", type=int, default=0, help="seed of actions and episodes")
     parser.add_argument("--width", type=int, default=224, help="image width (default 224)")
     parser.add_argument("--height", type=int, default=224, help="image height (default 224)")

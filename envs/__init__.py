@@ -1,22 +1,53 @@
-"""The pybullet room-rearrangement benchmark (RoomR rules), independent of torchrl."""
+"""The pybullet room-rearrangement benchmark (RoomR rules).
+
+The core imports nothing from torch; :class:`RearrangeEnv` (the torchrl
+adapter) is imported on first use. Importing this package registers the
+gymnasium id ``RoomRearrange-v0``.
+"""
+
+import gymnasium
 
 from envs.classes import CLASS_INDEX, CLASSES, OPENABLE_TYPES, PICKUPABLE_TYPES
+from envs.config import EnvConfig
+from envs.gym_env import GYM_ID, RoomRearrangeEnv
 from envs.scenes import ROOM_TYPES, make_scene
 from envs.sim import ACTIONS, RearrangeSim
-from envs.tasks import SPLITS, Task, TaskKey, make_task, split_tasks
+from envs.tasks import SPLITS, Task, TaskKey, TaskSchedule, make_task, split_tasks
 
 __all__ = [
     "ACTIONS",
     "CLASSES",
     "CLASS_INDEX",
+    "EnvConfig",
+    "GYM_ID",
     "OPENABLE_TYPES",
     "PICKUPABLE_TYPES",
     "ROOM_TYPES",
     "SPLITS",
+    "RearrangeEnv",
     "RearrangeSim",
+    "RoomRearrangeEnv",
+    "SleepingParallelEnv",
     "Task",
     "TaskKey",
+    "TaskSchedule",
     "make_scene",
     "make_task",
     "split_tasks",
 ]
+
+
+gymnasium.register(GYM_ID, entry_point="envs.gym_env:RoomRearrangeEnv")
+
+
+def __getattr__(name: str):
+    # torchrl is heavy to import: load its adapters only when asked for
+    if name == "RearrangeEnv":
+        from envs.torchrl_env import RearrangeEnv
+
+        return RearrangeEnv
+    if name == "SleepingParallelEnv":
+        from envs.torchrl_parallel import SleepingParallelEnv
+
+        return SleepingParallelEnv
+    raise AttributeError(f"module 'envs' has no attribute {name!r}")

@@ -32,6 +32,7 @@ from envs.poses import ObjectPose, obb_corners
 
 __all__ = [
     "IOU_THRESHOLD",
+    "METRIC_NAMES",
     "OPENNESS_THRESHOLD",
     "POSITION_BARRIER",
     "PoseComparison",
@@ -449,6 +450,27 @@ def misplaced_names(goal: Sequence[ObjectPose], current: Sequence[ObjectPose]) -
     """
     names, g, (c,) = _match(goal, current=current)
     return [n for n in names if not poses_equal(g[n], c[n])]
+
+
+#: Every metric :meth:`envs.RearrangeSim.episode_metrics` reports, in a fixed order.
+METRIC_NAMES: tuple[str, ...] = (
+    "success",
+    "prop_fixed",
+    "prop_fixed_strict",
+    "num_initially_misplaced",
+    "num_fixed",
+    "num_misplaced",
+    "num_newly_misplaced",
+    "start_energy",
+    "end_energy",
+    "energy_prop",
+    "prop_misplaced",
+    "change_energy",
+    "num_changed",
+    "num_broken",
+    "prop_obj_seen",
+    "prop_visited",
+)
 
 
 def rearrangement_metrics(

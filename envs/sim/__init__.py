@@ -2,7 +2,7 @@
 
 from envs.sim.actions import ACTION_INDEX, ACTIONS, action_index
 from envs.sim.camera import Camera
-from envs.sim.core import MAX_OBJECTS, MAX_OPENABLES, RearrangeSim
+from envs.sim.core import MAX_OBJECTS, MAX_OPENABLES, ObservationField, RearrangeSim
 from envs.sim.world import AgentPose, World
 
 __all__ = [
@@ -11,6 +11,7 @@ __all__ = [
     "MAX_OBJECTS",
     "MAX_OPENABLES",
     "AgentPose",
+    "ObservationField",
     "Camera",
     "RearrangeSim",
     "World",

@@ -42,18 +42,25 @@ class Camera:
             [[f, 0, (self.width - 1) / 2], [0, f, (self.height - 1) / 2], [0, 0, 1]], np.float32
         )
 
-    def projection_matrix(self) -> list[float]:
+    def projection_matrix(self, *, half_pixel_shift: bool = True) -> list[float]:
         """pybullet's projection, shifted so the rendered principal point matches ``intrinsics``.
 
-        TinyRenderer samples pixel ``(u, v)`` half a pixel off the OpenGL
-        convention; the shift (measured against ray tests, see
-        ``tests/envs/sim/test_camera.py``) makes back-projection with ``K`` exact.
+        Args:
+            half_pixel_shift: keyword-only; TinyRenderer samples pixel ``(u, v)``
+                half a pixel off the OpenGL convention, and the shift (measured
+                against ray tests, see ``tests/envs/sim/test_camera.py``) makes
+                back-projection with ``K`` exact. OpenGL renderers (EGL) sample
+                pixel centres and need no shift.
+
+        Returns:
+            The 16 column-major entries pybullet's ``getCameraImage`` takes.
         """
         matrix = list(
             p.computeProjectionMatrixFOV(self.fov_deg, self.width / self.height, NEAR, FAR)
         )
-        matrix[8] += 1.0 / self.width
-        matrix[9] += 1.0 / self.height
+        if half_pixel_shift:
+            matrix[8] += 1.0 / self.width
+            matrix[9] += 1.0 / self.height
         return matrix
 
     @staticmethod

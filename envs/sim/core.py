@@ -13,12 +13,12 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from envs import metrics as M
-from envs.classes import CLASS_INDEX
+from envs.classes import CLASS_INDEX, CLASSES
 from envs.sim.actions import ACTIONS, action_index
-from envs.sim.camera import Camera
-from envs.sim.world import CAMERA_HEIGHTS, VISIBILITY_DISTANCE, AgentPose, World
+from envs.sim.camera import FAR, Camera
+from envs.sim.world import CAMERA_HEIGHTS, RENDERERS, VISIBILITY_DISTANCE, AgentPose, World
 
-__all__ = ["MAX_OBJECTS", "MAX_OPENABLES", "RearrangeSim"]
+__all__ = ["MAX_OBJECTS", "MAX_OPENABLES", "ObservationField", "RearrangeSim"]
 
 MAX_OBJECTS = 40
 MAX_OPENABLES = 8
@@ -29,6 +29,26 @@ MOVES = {
     "move_right": 3,
 }  # quarter turns from heading
 STEPS = ((1, 0), (0, 1), (-1, 0), (0, -1))  # grid step per heading index
+_INT_LIMIT = 2**31 - 1  # ids and cells are C ints in pybullet
+_POSE_LIMIT = 16.0  # |relative x, y| in metres (rooms are at most 8 m a side), |angles| < pi
+_POSITION_LIMIT = 64.0  # metres: every room, and the spot where a held object's body waits
+
+
+@dataclass(frozen=True)
+class ObservationField:
+    """Shape, dtype and bounds of one observation entry; adapters build their specs from it.
+
+    Args:
+        shape: the array's shape (``()`` for a scalar).
+        dtype: the numpy dtype.
+        low: the smallest value.
+        high: the largest value.
+    """
+
+    shape: tuple[int, ...]
+    dtype: np.dtype
+    low: float
+    high: float
 
 
 @dataclass
@@ -60,6 +80,8 @@ class RearrangeSim:
         fov_deg: vertical field of view in degrees (default 90).
         max_steps: step budgets ``(walkthrough, unshuffle)`` (RoomR: 250, 500).
         privileged: add ground-truth entries under ``obs["privileged"]``.
+        renderer: ``"tiny"`` (TinyRenderer on the CPU, the default) or ``"egl"``
+            (pybullet's EGL plugin; needs a GPU with EGL drivers).
 
     Examples:
         >>> from envs.tasks import make_task
@@ -80,6 +102,7 @@ class RearrangeSim:
         fov_deg: float = 90.0,
         max_steps: tuple[int, int] = (250, 500),
         privileged: bool = False,
+        renderer: str = "tiny",
     ):
         _check_int("width", width, 16, 1024)
         _check_int("height", height, 16, 1024)
@@ -92,7 +115,9 @@ class RearrangeSim:
         self.camera = Camera(int(width), int(height), float(fov_deg))
         self.max_steps = tuple(int(v) for v in max_steps)
         self.privileged = bool(privileged)
-        self.world = World(self.camera)
+        if renderer not in RENDERERS:
+            raise ValueError(f"unknown renderer {renderer!r}; valid: {', '.join(RENDERERS)}")
+        self.world = World(self.camera, renderer=renderer)
         self._episode: _Episode | None = None
 
     def close(self) -> None:
@@ -144,6 +169,8 @@ class RearrangeSim:
             (both phases) is over, and then ``info["metrics"]`` holds the
             episode's metrics. ``info["phase_done"]`` marks the step that ended
             the walkthrough; its ``obs`` is the unshuffle's first.
+            ``info["truncated"]`` is true when the unshuffle's step budget, not
+            a ``done`` action, ended the episode.
 
         Raises:
             RuntimeError: when stepping a finished episode or before ``reset``.
@@ -157,7 +184,13 @@ class RearrangeSim:
         ep.steps[ep.phase] += 1
         success, phase_over = self._apply(name)
         reward = self._reward_after(name, phase_over)
-        info = {"action": name, "action_success": success, "phase": ep.phase, "phase_done": False}
+        info = {
+            "action": name,
+            "action_success": success,
+            "phase": ep.phase,
+            "phase_done": False,
+            "truncated": False,
+        }
         if phase_over and ep.phase == 0:
             self._begin_unshuffle()
             info["phase_done"] = True
@@ -165,8 +198,37 @@ class RearrangeSim:
             ep.finished = True
             ep.metrics = self._final_metrics()
             info["metrics"] = ep.metrics
+            info["truncated"] = name != "done"
         obs = self._observe(action_success=success)
         return obs, reward + self._sight_reward, ep.finished, info
+
+    def observation_fields(self) -> dict[str, ObservationField | dict[str, ObservationField]]:
+        """What :meth:`reset` and :meth:`step` return, entry by entry.
+
+        Returns:
+            ``rgb``, ``depth``, ``intrinsics``, ``pose``, ``phase``, ``held`` and
+            ``action_success``, and with ``privileged=True`` a nested
+            ``privileged`` dict of the ground-truth entries.
+
+        Examples:
+            >>> RearrangeSim(width=64, height=48).observation_fields()["rgb"].shape
+            (48, 64, 3)
+        """
+        h, w = self.camera.height, self.camera.width
+        last_class, f32 = float(len(CLASSES) - 1), np.dtype(np.float32)
+        k_max = float(self.camera.intrinsics().max())
+        fields = {
+            "rgb": ObservationField((h, w, 3), np.dtype(np.uint8), 0, 255),
+            "depth": ObservationField((h, w), f32, 0.0, FAR),
+            "intrinsics": ObservationField((3, 3), f32, 0.0, k_max),
+            "pose": ObservationField((5,), f32, -_POSE_LIMIT, _POSE_LIMIT),
+            "phase": ObservationField((), np.dtype(np.int64), 0, 1),
+            "held": ObservationField((), np.dtype(np.int64), -1, last_class),
+            "action_success": ObservationField((), np.dtype(np.bool_), 0, 1),
+        }
+        if self.privileged:
+            fields["privileged"] = _privileged_fields(h, w)
+        return fields
 
     def episode_metrics(self) -> dict[str, float]:
         """RoomR metrics of the finished episode, walkthrough metrics included."""
@@ -420,6 +482,22 @@ class RearrangeSim:
         if self._episode is None:
             raise RuntimeError("no episode yet; call reset(task) first")
         return self._episode
+
+
+def _privileged_fields(h: int, w: int) -> dict[str, ObservationField]:
+    """The layout of :meth:`RearrangeSim._privileged`'s entries."""
+    last_class, limit = float(len(CLASSES) - 1), _POSITION_LIMIT
+    f32, i64 = np.dtype(np.float32), np.dtype(np.int64)
+    return {
+        "semantic": ObservationField((h, w), i64, 0, last_class),
+        "instance": ObservationField((h, w), i64, 0, _INT_LIMIT),
+        "object_positions": ObservationField((MAX_OBJECTS, 3), f32, -limit, limit),
+        "object_goal_positions": ObservationField((MAX_OBJECTS, 3), f32, -limit, limit),
+        "object_classes": ObservationField((MAX_OBJECTS,), i64, -1, last_class),
+        "openness": ObservationField((MAX_OPENABLES,), f32, -1.0, 1.0),
+        "goal_openness": ObservationField((MAX_OPENABLES,), f32, -1.0, 1.0),
+        "agent_cell": ObservationField((2,), i64, 0, _INT_LIMIT),
+    }
 
 
 def _other_openness(value: float, rng: np.random.Generator) -> float:

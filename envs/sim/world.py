@@ -9,6 +9,7 @@ task generator and the expert share it, so all three agree on geometry.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 from dataclasses import dataclass
 
@@ -21,12 +22,13 @@ from envs.scenes.builder import HIDDEN_POSITION, BuiltScene, build_scene, set_op
 from envs.scenes.layout import AGENT_RADIUS, GRID_STEP, Placement, SceneSpec, free_floor
 from envs.sim.camera import Camera
 
-__all__ = ["CAMERA_HEIGHTS", "PITCHES", "AgentPose", "World"]
+__all__ = ["CAMERA_HEIGHTS", "PITCHES", "RENDERERS", "AgentPose", "World"]
 
 CAMERA_HEIGHTS = {True: 1.5, False: 0.9}  # standing -> camera height, metres
 PITCHES = tuple(math.radians(d) for d in (-30, 0, 30, 60))  # index 1 is level
 YAWS = tuple(k * math.pi / 2 for k in range(4))
 VISIBILITY_DISTANCE = 1.5
+RENDERERS = {"tiny": p.ER_TINY_RENDERER, "egl": p.ER_BULLET_HARDWARE_OPENGL}
 
 
 @dataclass(frozen=True)
@@ -58,6 +60,12 @@ class World:
 
     Args:
         camera: the camera used to render and to test visibility.
+        renderer: keyword-only; ``"tiny"`` (pybullet's CPU TinyRenderer, the
+            default) or ``"egl"`` (pybullet's EGL plugin: OpenGL on a GPU).
+
+    Raises:
+        ValueError: for an unknown renderer.
+        RuntimeError: when ``"egl"`` is asked for and the plugin does not load.
 
     Examples:
         >>> from envs.scenes import make_scene
@@ -67,11 +75,17 @@ class World:
         dtype('bool')
     """
 
-    def __init__(self, camera: Camera):
+    def __init__(self, camera: Camera, *, renderer: str = "tiny"):
+        if renderer not in RENDERERS:
+            raise ValueError(f"unknown renderer {renderer!r}; valid: {', '.join(RENDERERS)}")
         self.camera = camera
+        self.renderer = renderer
         self.client = p.connect(p.DIRECT)
         self.built: BuiltScene | None = None
-        self._projection = camera.projection_matrix()
+        if renderer == "egl":
+            _load_egl_plugin(self.client)
+        self._renderer_flag = RENDERERS[renderer]
+        self._projection = camera.projection_matrix(half_pixel_shift=renderer == "tiny")
 
     def close(self) -> None:
         if self.client >= 0 and p.isConnected(self.client):
@@ -205,7 +219,7 @@ class World:
             self.camera.height,
             view,
             self._projection,
-            renderer=p.ER_TINY_RENDERER,
+            renderer=self._renderer_flag,
             shadow=0,
             physicsClientId=self.client,
         )
@@ -406,3 +420,17 @@ class World:
             return False
         contacts = p.getClosestPoints(body, other, 0.0, physicsClientId=self.client)
         return any(c[8] < -1e-3 for c in contacts)
+
+
+def _load_egl_plugin(client: int) -> None:
+    """Load pybullet's EGL renderer into ``client`` (hardware OpenGL without a display)."""
+    spec = importlib.util.find_spec("eglRenderer")
+    plugin = -1
+    if spec is not None and spec.origin:
+        plugin = p.loadPlugin(spec.origin, "_eglRendererPlugin", physicsClientId=client)
+    if plugin < 0:
+        p.disconnect(client)
+        raise RuntimeError(
+            "renderer='egl' needs pybullet's eglRenderer plugin and a GPU with EGL drivers, "
+            "and the plugin did not load; use renderer='tiny' (CPU)"
+        )

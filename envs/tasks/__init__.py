@@ -1,6 +1,7 @@
 """RoomR tasks and the canonical train/val/test splits."""
 
 from envs.tasks.generate import EPISODES_PER_SCENE, Task, make_task
+from envs.tasks.schedule import TaskSchedule
 from envs.tasks.splits import SPLITS, TaskKey, scene_seeds, split_tasks
 
 __all__ = [
@@ -8,6 +9,7 @@ __all__ = [
     "SPLITS",
     "Task",
     "TaskKey",
+    "TaskSchedule",
     "make_task",
     "scene_seeds",
     "split_tasks",

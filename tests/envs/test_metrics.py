@@ -10,6 +10,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from envs.metrics import (
+    METRIC_NAMES,
     PoseComparison,
     compare_poses,
     iou_box_3d,
@@ -446,3 +447,13 @@ class TestWalkthroughMetrics:
             walkthrough_metrics(
                 seen=set(), scored={"a"}, visited_cells=visited, reachable_cells=reachable
             )
+
+
+def test_metric_names_are_every_reported_metric_once():
+    a = box("a")
+    reported = [
+        *rearrangement_metrics([a], [a], [a]),
+        *walkthrough_metrics(seen=set(), scored={"a"}, visited_cells=1, reachable_cells=1),
+    ]
+    assert sorted(METRIC_NAMES) == sorted(reported)
+    assert len(set(METRIC_NAMES)) == len(METRIC_NAMES)

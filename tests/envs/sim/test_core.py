@@ -223,6 +223,42 @@ class TestObservations:
         finally:
             s.close()
 
+    def test_observations_stay_within_their_fields(self, psim):
+        fields = psim.observation_fields()
+        assert set(fields) == OBS_KEYS | {"privileged"}
+        assert set(fields["privileged"]) == PRIVILEGED_KEYS
+        rng = np.random.default_rng(3)
+        obs = psim.reset(make_task("living_room", 3, 7))
+        for action in [*rng.integers(len(ACTIONS), size=30), ACTIONS.index("done")]:
+            for name, field in [*fields.items(), *fields["privileged"].items()]:
+                if isinstance(field, dict):
+                    continue
+                value = np.asarray(obs[name] if name in obs else obs["privileged"][name])
+                assert value.shape == field.shape and value.dtype == field.dtype, name
+                assert field.low <= value.min() and value.max() <= field.high, name
+            obs, _, done, _ = psim.step(int(action))
+            if done:
+                break
+
+    def test_renderers(self):
+        with pytest.raises(ValueError, match="tiny"):
+            RearrangeSim(width=32, height=32, renderer="vulkan")
+        task = make_task("bathroom", 0, 0)
+        tiny = RearrangeSim(width=32, height=32)
+        try:
+            egl = RearrangeSim(width=32, height=32, renderer="egl")
+        except RuntimeError as error:  # no EGL on this machine: the error says what to use
+            assert "renderer='tiny'" in str(error)
+            return
+        finally:
+            reference = tiny.reset(task)
+            tiny.close()
+        try:  # OpenGL shades differently; geometry must agree
+            depth = egl.reset(task)["depth"]
+            assert np.median(np.abs(depth - reference["depth"])) < 0.01
+        finally:
+            egl.close()
+
     def test_privileged_absent_by_default(self, sim):
         obs = sim.reset(make_task("kitchen", 0, 0))
         assert "privileged" not in obs
@@ -485,6 +521,7 @@ class TestPhases:
                 obs, _, done, info = s.step("rotate_right")
                 assert done == (k == 3)
             assert s.done and s.steps_per_phase == (3, 4)
+            assert info["truncated"]
             assert ROOMR_METRICS <= set(info["metrics"])
             assert set(s.episode_metrics()) == set(info["metrics"])
             with pytest.raises(RuntimeError):
@@ -499,7 +536,7 @@ class TestPhases:
         _, _, done, info = sim.step("done")
         assert info["phase_done"] and not done and sim.steps_per_phase == (2, 0)
         _, _, done, info = sim.step("done")
-        assert done and sim.steps_per_phase == (2, 1)
+        assert done and sim.steps_per_phase == (2, 1) and not info["truncated"]
         assert ROOMR_METRICS <= set(info["metrics"])
         for key in ROOMR_METRICS:
             assert isinstance(info["metrics"][key], float)
