@@ -21,7 +21,10 @@ Prints JSON lines ``{"bench": "env_throughput", "name", "value", "unit", ...}``:
   ``parallel2_stock_steps_per_s`` is torchrl's own, whose parent spin-polls;
 - ``torchrl_overhead``: ``1 - torchrl_steps_per_s / core_steps_per_s``;
 - ``parallel2_speedup``: ``parallel2_steps_per_s / torchrl_steps_per_s`` (and
-  ``parallel2_stock_speedup`` for the stock ParallelEnv).
+  ``parallel2_stock_speedup`` for the stock ParallelEnv);
+- ``process2_steps_per_s`` / ``process2_speedup``: two simulators in two
+  processes stepping at once without lockstep, against ``core_steps_per_s``:
+  the most any 2-worker batched env could reach on this machine.
 
 Everything is measured in one process tree, interleaved per scene in each
 round (the order of the variants rotates every round), on one val scene per
@@ -36,9 +39,8 @@ Usage::
 
 from __future__ import annotations
 
-import argparse
 import functools
-import json
+import multiprocessing as mp
 import os
 import statistics
 import time
@@ -47,6 +49,7 @@ from collections import defaultdict
 import numpy as np
 import pybullet as p
 import torch
+from _cli import run_main  # benchmarks/ is the script's folder
 from torchrl.envs import ParallelEnv, SerialEnv
 
 from envs import ACTIONS, RearrangeEnv, RearrangeSim, SleepingParallelEnv, TaskKey
@@ -55,7 +58,7 @@ from envs.tasks import scene_seeds
 BENCH = "env_throughput"
 EPISODES = 6  # distinct episodes per scene every variant cycles through
 WARMUP = 25  # untimed steps per scene and variant before the first round
-VARIANTS = ("core", "torchrl", "serial2", "parallel2", "parallel2_stock")
+VARIANTS = ("core", "torchrl", "serial2", "parallel2", "parallel2_stock", "process2")
 PARALLEL_CLASSES = {
     "parallel2": "envs.SleepingParallelEnv",
     "parallel2_stock": "torchrl.envs.ParallelEnv",
@@ -151,6 +154,46 @@ class _TorchRLRunner:
         self.env.close()
 
 
+class _ProcessPairRunner:
+    """Two simulators in two processes stepping at once, with no lockstep: the ceiling of 2 workers.
+
+    Each process runs a :class:`_CoreRunner`; the parent sends both a chunk and
+    times until both are done.
+    """
+
+    def __init__(self, keys: list[TaskKey], *, width: int, height: int, seed: int):
+        context = mp.get_context("spawn")
+        self.pipes, self.processes = [], []
+        for k in range(2):
+            parent, child = context.Pipe()
+            process = context.Process(
+                target=_core_worker, args=(child, keys, width, height, seed + k), daemon=True
+            )
+            process.start()
+            self.pipes.append(parent)
+            self.processes.append(process)
+
+    def chunk(self, steps: int) -> tuple[float, int]:
+        start = time.perf_counter()
+        for pipe in self.pipes:
+            pipe.send(steps // 2)
+        counts = [pipe.recv() for pipe in self.pipes]
+        return time.perf_counter() - start, sum(counts)
+
+    def close(self) -> None:
+        for pipe in self.pipes:
+            pipe.send(None)
+        for process in self.processes:
+            process.join(timeout=10)
+
+
+def _core_worker(pipe, keys: list[TaskKey], width: int, height: int, seed: int) -> None:
+    runner = _CoreRunner(keys, width=width, height=height, rng=np.random.default_rng(seed))
+    while (steps := pipe.recv()) is not None:
+        pipe.send(runner.chunk(steps)[1])
+    runner.close()
+
+
 def _runners(keys: list[TaskKey], *, width: int, height: int, seed: int, rng) -> dict:
     make = functools.partial(RearrangeEnv, tasks=keys, width=width, height=height)
     core = _CoreRunner(keys, width=width, height=height, rng=rng)
@@ -160,6 +203,7 @@ def _runners(keys: list[TaskKey], *, width: int, height: int, seed: int, rng) ->
         "serial2": _TorchRLRunner(SerialEnv(2, make), seed=seed),
         "parallel2": _TorchRLRunner(SleepingParallelEnv(2, make), seed=seed),
         "parallel2_stock": _TorchRLRunner(ParallelEnv(2, make), seed=seed),
+        "process2": _ProcessPairRunner(keys, width=width, height=height, seed=seed),
     }
 
 
@@ -270,6 +314,13 @@ def _records(rates: dict[str, list[float]], *, resets: int, common: dict) -> lis
             "ratio",
             [1.0 - v for v in ratio("torchrl", "core")],
         ),
+        record("process2_steps_per_s", median["process2"], "steps/s", rates["process2"]),
+        record(
+            "process2_speedup",
+            median["process2"] / median["core"],
+            "ratio",
+            ratio("process2", "core"),
+        ),
         *[
             record(name, value, unit, per_round, env_class=env_class)
             for variant, env_class in PARALLEL_CLASSES.items()
@@ -295,14 +346,13 @@ def main(argv: list[str] | None = None) -> None:
     Examples:
         >>> main(["--quick"])  # doctest: +SKIP
     """
-    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="short run, about a minute")
-    parser.add_argument("--seed", type=int, default=0, help="seed of actions and episodes")
-    parser.add_argument("--width", type=int, default=224, help="image width (default 224)")
-    parser.add_argument("--height", type=int, default=224, help="image height (default 224)")
-    args = parser.parse_args(argv)
-    for record in run(quick=args.quick, seed=args.seed, width=args.width, height=args.height):
-        print(json.dumps(record), flush=True)
+    run_main(
+        run,
+        description=__doc__.splitlines()[0],
+        quick_help="short run, about a minute",
+        seed_help="seed of actions and episodes",
+        argv=argv,
+    )
 
 
 if __name__ == "__main__":

@@ -20,7 +20,7 @@ from envs import metrics as M
 from envs.sim.core import RearrangeSim
 from envs.sim.world import AgentPose
 
-__all__ = ["GreedyExpert", "grid_path_actions"]
+__all__ = ["GreedyExpert", "grid_path_actions", "plan_actions"]
 
 MAX_TRIES = 3
 HEADINGS = ((1, 0), (0, 1), (-1, 0), (0, -1))
@@ -169,28 +169,40 @@ class GreedyExpert:
         return self.sim.world.reachable(agent.i, agent.j)
 
     def _plan_to(self, poses: list[AgentPose]) -> list[str] | None:
-        if not poses:
-            return None
-        agent = self.sim.agent
-        distances, predecessors, index = _grid_search(self.sim.world.free, (agent.i, agent.j))
-        best, best_cost = None, np.inf
-        for pose in poses:
-            d = distances[index[pose.i, pose.j]] if index[pose.i, pose.j] >= 0 else np.inf
-            turns = min(
-                (pose.yaw_index - agent.yaw_index) % 4, (agent.yaw_index - pose.yaw_index) % 4
-            )
-            cost = (
-                d
-                + turns
-                + abs(pose.pitch_index - agent.pitch_index)
-                + (pose.standing != agent.standing)
-            )
-            if cost < best_cost:
-                best, best_cost = pose, cost
-        if best is None:
-            return None
-        cells = _unroll(predecessors, index, (agent.i, agent.j), (best.i, best.j))
-        return grid_path_actions(agent, cells, best)
+        return plan_actions(self.sim.world.free, self.sim.agent, poses)
+
+
+def plan_actions(free: np.ndarray, agent: AgentPose, poses: list[AgentPose]) -> list[str] | None:
+    """Actions from ``agent`` to the cheapest of ``poses`` on the free grid (ground truth).
+
+    Args:
+        free: the navigable cells (``World.free``).
+        agent: the current pose.
+        poses: candidate end poses.
+
+    Returns:
+        Action names (moves, then turns, looks and stand/crouch), or ``None``
+        when no pose is given or reachable.
+    """
+    if not poses:
+        return None
+    distances, predecessors, index = _grid_search(free, (agent.i, agent.j))
+    best, best_cost = None, np.inf
+    for pose in poses:
+        d = distances[index[pose.i, pose.j]] if index[pose.i, pose.j] >= 0 else np.inf
+        turns = min((pose.yaw_index - agent.yaw_index) % 4, (agent.yaw_index - pose.yaw_index) % 4)
+        cost = (
+            d
+            + turns
+            + abs(pose.pitch_index - agent.pitch_index)
+            + (pose.standing != agent.standing)
+        )
+        if cost < best_cost:
+            best, best_cost = pose, cost
+    if best is None:
+        return None
+    cells = _unroll(predecessors, index, (agent.i, agent.j), (best.i, best.j))
+    return grid_path_actions(agent, cells, best)
 
 
 def _grid_search(free: np.ndarray, start: tuple[int, int]):

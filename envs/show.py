@@ -34,7 +34,7 @@ from envs.scenes.layout import AGENT_RADIUS, GRID_STEP
 from envs.sim.core import RearrangeSim
 from envs.tasks import EPISODES_PER_SCENE, SPLITS, Task, make_task, scene_seeds
 
-__all__ = ["class_colors", "main", "parse_args", "render_episode_pngs"]
+__all__ = ["class_colors", "draw_plan", "main", "parse_args", "render_episode_pngs"]
 
 FILES = ("walkthrough_start.png", "unshuffle_start.png", "plan.png")
 MAX_LEGEND = 18
@@ -187,13 +187,25 @@ def _phase_figure(obs: dict, title: str, path: Path) -> None:
 
 # -- plan --------------------------------------------------------------------------------------
 def _plan_figure(task: Task, free: np.ndarray, title: str, path: Path) -> None:
+    size, aspect = 8.0, task.scene.depth / task.scene.width
+    fig = _figure((size + 3.0, max(size * aspect, 4.0) + 1.0))
+    draw_plan(fig.subplots(), task, free, title=title)
+    fig.tight_layout()
+    fig.savefig(path, dpi=100, bbox_inches="tight")
+
+
+def draw_plan(ax, task: Task, free: np.ndarray, *, title: str = "", legend: bool = True) -> None:
+    """Draw ``task``'s ground-truth plan on a matplotlib axes, in world metres.
+
+    Args:
+        ax: the axes.
+        task: the task (its scene, goal and shuffled layouts).
+        free: the navigable cells (``World.free``), drawn as the floor.
+        title: keyword-only; the first title line (the room size follows).
+        legend: keyword-only; add the legend to the right of the axes.
+    """
     scene = task.scene
     colors = class_colors()
-    size = 8.0
-    aspect = scene.depth / scene.width
-    fig = _figure((size + 3.0, max(size * aspect, 4.0) + 1.0))
-    ax = fig.subplots()
-
     floor = np.zeros((*free.T.shape, 4))
     floor[free.T] = FREE_FLOOR
     ax.imshow(
@@ -295,7 +307,7 @@ def _plan_figure(task: Task, free: np.ndarray, title: str, path: Path) -> None:
         )
     )
 
-    legend = [
+    handles = [
         Patch(facecolor="0.8", edgecolor="0.2", label="furniture footprint"),
         Patch(facecolor="0.8", edgecolor="0.2", hatch="///", label="openable"),
         Patch(facecolor="0.8", edgecolor="red", lw=2.5, label="changed openable (goal->start)"),
@@ -307,15 +319,14 @@ def _plan_figure(task: Task, free: np.ndarray, title: str, path: Path) -> None:
         Line2D([], [], color="red", lw=1.8, marker=">", label="moved: shuffled -> goal"),
         Line2D([], [], marker="o", ls="", mfc="royalblue", mec="k", ms=10, label="agent start"),
     ]
-    ax.legend(handles=legend, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
+    if legend:
+        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
     ax.set_xlim(-0.2, scene.width + 0.2)
     ax.set_ylim(-0.2, scene.depth + 0.2)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_title(f"{title}\nroom {scene.width:.2f} x {scene.depth:.2f} m", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(path, dpi=100, bbox_inches="tight")
 
 
 # -- command line ------------------------------------------------------------------------------

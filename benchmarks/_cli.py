@@ -1,0 +1,34 @@
+"""The command line every benchmark shares: ``--quick``, ``--seed``, ``--width``, ``--height``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from collections.abc import Callable
+
+
+def run_main(
+    run: Callable[..., list[dict]],
+    *,
+    description: str,
+    quick_help: str,
+    seed_help: str,
+    argv: list[str] | None = None,
+) -> None:
+    """Parse the shared options, call ``run`` with them and print its records as JSON lines.
+
+    Args:
+        run: the benchmark's ``run(*, quick, seed, width, height) -> records``.
+        description: keyword-only; the ``--help`` description.
+        quick_help: keyword-only; what ``--quick`` does.
+        seed_help: keyword-only; what ``--seed`` seeds.
+        argv: keyword-only; the arguments (``sys.argv[1:]`` when ``None``).
+    """
+    parser = argparse.ArgumentParser(description=description)
+    parser.add_argument("--quick", action="store_true", help=quick_help)
+    parser.add_argument("--seed", type=int, default=0, help=seed_help)
+    parser.add_argument("--width", type=int, default=224, help="image width (default 224)")
+    parser.add_argument("--height", type=int, default=224, help="image height (default 224)")
+    args = parser.parse_args(argv)
+    for record in run(quick=args.quick, seed=args.seed, width=args.width, height=args.height):
+        print(json.dumps(record), flush=True)

@@ -1,0 +1,537 @@
+"""A sparse voxel semantic map updated with the MaSS moving average (paper, Eq. 1).
+
+Update for one frame (``eps = epsilon``; a voxel is *observed* when at least
+one kept pixel of the frame falls in it, i.e. ``v_mask = 1``):
+
+- ``v_geo`` of an observed voxel, per class = (sum of that class's mass over
+  the voxel's pixels) / (the voxel's pixel count). A pixel's mass in a class
+  is its probability ``p`` (1 with ``one_hot=True``) where
+  ``p >= detection_threshold``, else 0: a pixel below the threshold still
+  counts in the denominator, the occupancy and the colour;
+- Eq. 1: ``m <- m * (1 - v_mask * (1 - eps)) + v_geo * (1 - eps)``, i.e.
+  ``m * eps + v_geo * (1 - eps)`` on observed voxels; the others are
+  untouched. A row stays a sub-distribution (it sums to at most 1);
+- occupancy follows the same rule with ``v_geo = 1``; ``counts`` counts the
+  frames that observed a voxel; the colour is the running mean, over those
+  frames, of each frame's mean pixel colour (RGB in [0, 1]).
+
+Storage (memory grows with the observed voxels, never with the grid): a
+:class:`~mass_rl.mapping.storage.SparseRows` of sorted keys and two row
+buffers, class values ``(N, C)`` (float16 by default: 132 bytes a voxel for
+66 classes) and float32 stats ``(N, 6)``: RGB, occupancy, count, age.
+
+The row's class values are stored *scaled*: ``m = q * eps ** age``. Eq. 1's
+decay of all C classes then costs one increment of ``age``, and a frame
+writes only the (voxel, class) pairs it saw: O(pixels), not O(voxels * C).
+When ``eps ** age`` would fall below 2^-14 (2^-60 for float32 storage) the
+row is rescaled (``q <- m``, ``age <- 0``), so ``q`` stays below 2^14, inside
+float16's range, where it keeps its relative precision (about 5e-4).
+
+Free-space carving (``carve_free_space=True``; off by default, as in the
+paper): each stored voxel not observed in this frame whose whole cube lies
+on rays before their hit (:func:`~mass_rl.mapping.carving.in_front_of_surface`:
+all 8 corners in front of the bilinearly sampled depth by ``carve_margin``)
+gets Eq. 1 with ``v_mask = 1, v_geo = 0``: class values and occupancy times
+``eps``. Voxels whose occupancy falls below ``prune_below`` are deleted (four
+such frames in a row for a voxel seen many times), so an object that moved
+away leaves no ghost.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+import torch
+
+from envs.classes import CLASSES
+from mass_rl.mapping.carving import in_front_of_surface
+from mass_rl.mapping.frame import FrameVoxels, group_pixels, pixel_labels
+from mass_rl.mapping.grid import VoxelGrid
+from mass_rl.mapping.projection import _world_points, check_depth, check_intrinsics, check_pose
+from mass_rl.mapping.storage import SparseRows
+
+__all__ = ["SemanticVoxelMap"]
+
+TensorLike = torch.Tensor | np.ndarray
+RGB, OCCUPANCY, COUNT, AGE = slice(0, 3), 3, 4, 5  # columns of the stats buffer
+# Rescale a row once eps**age < 2**-bits: float16 then holds q <= 2**14 (its max is 65504).
+RESCALE_BITS = {torch.float16: 14, torch.float32: 60}
+
+
+class SemanticVoxelMap:
+    """Sparse voxel map of class probabilities, colour, occupancy and observation counts.
+
+    The module docstring gives the exact update (paper Eq. 1), the storage
+    and the optional free-space carving. Read access (``probs``, ``centers``,
+    ...) lists voxels in ascending key order, i.e. by x, then y, then z.
+
+    Args:
+        grid: the voxel grid (default :class:`VoxelGrid`: 16 x 16 x 3.2 m at 0.05 m).
+        num_classes: C, class channels (default ``len(envs.CLASSES)``).
+        epsilon: the moving-average factor of Eq. 1, in (0, 1) (paper: 0.5).
+        detection_threshold: a pixel's class enters only with probability
+            ``>= detection_threshold`` (paper: 0.9).
+        one_hot: add 1 instead of the probability for a class that passes.
+        max_range: farthest planar depth used, metres.
+        carve_free_space: decay the voxels that rays pass through before their hit.
+        carve_margin: how far in front of the surface (planar depth, metres)
+            every corner of a voxel must lie for it to be carved; default 0.4
+            voxel edges (the layer above a floor seen straight down is half
+            an edge clear of it).
+        prune_below: carving deletes voxels whose occupancy drops below this.
+        dtype: storage dtype of the class values, float16 or float32.
+        device: where the map lives.
+
+    Raises:
+        ValueError: for an option out of range.
+
+    Examples:
+        >>> vmap = SemanticVoxelMap(num_classes=4)
+        >>> k = torch.tensor([[200.0, 0, 1.5], [0, 200, 1.5], [0, 0, 1]])
+        >>> pose = torch.tensor([0.0, 0.0, 1.0, 0.0, 0.0])  # 1 m high, looking along +x
+        >>> vmap.update(torch.full((4, 4), 2.01), k, pose, class_index=torch.full((4, 4), 3))
+        2
+        >>> vmap.probs[:, 3].tolist()  # Eq. 1 from an empty map: 0 * 0.5 + 1 * 0.5
+        [0.5, 0.5]
+        >>> vmap.indices.tolist()
+        [[200, 159, 22], [200, 160, 22]]
+    """
+
+    def __init__(
+        self,
+        *,
+        grid: VoxelGrid | None = None,
+        num_classes: int = len(CLASSES),
+        epsilon: float = 0.5,
+        detection_threshold: float = 0.9,
+        one_hot: bool = False,
+        max_range: float = 10.0,
+        carve_free_space: bool = False,
+        carve_margin: float | None = None,
+        prune_below: float = 0.1,
+        dtype: torch.dtype = torch.float16,
+        device: torch.device | str = "cpu",
+    ):
+        self.grid = grid if grid is not None else VoxelGrid()
+        if not (isinstance(num_classes, int) and num_classes > 0):
+            raise ValueError(f"num_classes must be a positive int, got {num_classes!r}")
+        if not 0.0 < float(epsilon) < 1.0:
+            raise ValueError(f"epsilon must be in (0, 1), got {epsilon!r}")
+        if not 0.0 <= float(detection_threshold) <= 1.0:
+            raise ValueError(f"detection_threshold must be in [0, 1], got {detection_threshold!r}")
+        if not float(max_range) > 0:
+            raise ValueError(f"max_range must be positive metres, got {max_range!r}")
+        if dtype not in RESCALE_BITS:
+            raise ValueError(f"dtype must be torch.float16 or torch.float32, got {dtype!r}")
+        margin = 0.4 * self.grid.voxel_size if carve_margin is None else float(carve_margin)
+        if not margin >= 0:
+            raise ValueError(f"carve_margin must be >= 0 metres, got {carve_margin!r}")
+        if not 0.0 <= float(prune_below) < 1.0:
+            raise ValueError(f"prune_below must be in [0, 1), got {prune_below!r}")
+        self.num_classes = num_classes
+        self.epsilon = float(epsilon)
+        self.detection_threshold = float(detection_threshold)
+        self.one_hot = bool(one_hot)
+        self.max_range = float(max_range)
+        self.carve_free_space = bool(carve_free_space)
+        self.carve_margin = margin
+        self.prune_below = float(prune_below)
+        self.dtype = dtype
+        self.device = torch.device(device)
+        # The largest age whose scale eps**age stays >= 2**-bits.
+        self._max_age = max(1, math.floor(RESCALE_BITS[dtype] / -math.log2(self.epsilon)))
+        self._observe_mul = torch.tensor([self.epsilon, 1.0, 1.0], device=self.device)
+        self._observe_add = torch.tensor([1.0 - self.epsilon, 1.0, 1.0], device=self.device)
+        powers = self.epsilon ** torch.arange(self._max_age + 1, dtype=torch.float64)
+        self._scales = powers.to(torch.float32).to(self.device)
+        self._sentinel = self.grid.num_cells  # key of dropped pixels: above every real key
+        self._store = SparseRows(
+            {"values": (num_classes, dtype), "stats": (6, torch.float32)},
+            key_dtype=self.grid.key_dtype,
+            device=self.device,
+        )
+
+    # -- state -----------------------------------------------------------------------------------
+    def clear(self) -> None:
+        """Forget every voxel and release the storage (e.g. at an episode reset).
+
+        Examples:
+            >>> vmap = SemanticVoxelMap()
+            >>> vmap.clear()
+            >>> vmap.num_voxels
+            0
+        """
+        self._store.clear()
+
+    def reset(self) -> None:
+        """Same as :meth:`clear` (the name torchrl's ``Transform.reset`` will call)."""
+        self.clear()
+
+    @property
+    def num_voxels(self) -> int:
+        """Voxels observed so far (and not pruned by carving)."""
+        return self._store.size
+
+    @property
+    def nbytes(self) -> int:
+        """Bytes held by the map's tensors, spare capacity of the row buffers included."""
+        return self._store.nbytes
+
+    def __repr__(self) -> str:
+        return (
+            f"SemanticVoxelMap(num_voxels={self.num_voxels}, num_classes={self.num_classes},"
+            f" nbytes={self.nbytes}, grid={self.grid})"
+        )
+
+    # -- read access, in ascending key order ---------------------------------------------------
+    @property
+    def keys(self) -> torch.Tensor:
+        """int64 ``(N,)`` linear keys of the observed voxels, ascending."""
+        return self._store.keys.to(torch.int64)
+
+    @property
+    def indices(self) -> torch.Tensor:
+        """int64 ``(N, 3)`` voxel indices ``(i, j, k)``."""
+        return self.grid.unravel(self._store.keys)
+
+    @property
+    def centers(self) -> torch.Tensor:
+        """float32 ``(N, 3)`` world coordinates of the voxel centres."""
+        return self.grid.index_to_world(self.indices)
+
+    @property
+    def probs(self) -> torch.Tensor:
+        """float32 ``(N, C)`` class probabilities."""
+        return self._probs_of(self._store.order)
+
+    @property
+    def colors(self) -> torch.Tensor:
+        """float32 ``(N, 3)`` mean RGB in [0, 1] (0 where no colour was given)."""
+        return self._store["stats"][self._store.order, RGB]
+
+    @property
+    def occupancy(self) -> torch.Tensor:
+        """float32 ``(N,)`` occupancy (Eq. 1 with ``v_geo = 1`` when hit)."""
+        return self._store["stats"][self._store.order, OCCUPANCY]
+
+    @property
+    def counts(self) -> torch.Tensor:
+        """int64 ``(N,)`` number of frames that observed each voxel."""
+        return self._store["stats"][self._store.order, COUNT].to(torch.int64)
+
+    def _probs_of(self, rows: torch.Tensor, cls: int | None = None) -> torch.Tensor:
+        """True class values ``q * eps ** age`` of ``rows`` (all classes, or one)."""
+        scale = self._scale(self._store["stats"][rows, AGE])
+        values = self._store["values"]
+        if cls is not None:
+            return values[rows, cls].float() * scale
+        return values[rows].float() * scale[:, None]
+
+    # -- update ----------------------------------------------------------------------------------
+    def update(
+        self,
+        depth: TensorLike,
+        intrinsics: TensorLike,
+        pose: TensorLike,
+        *,
+        class_index: TensorLike | None = None,
+        confidence: TensorLike | None = None,
+        class_probs: TensorLike | None = None,
+        rgb: TensorLike | None = None,
+    ) -> int:
+        """Fuse one frame into the map (Eq. 1; see the module docstring).
+
+        Give the segmentation either as ``class_probs`` or as ``class_index``
+        (+ optional ``confidence``); with neither, observed voxels only decay
+        their class mass (they were seen, nothing was detected).
+
+        Args:
+            depth: ``(H, W)`` planar depth, metres; 0, NaN, +-inf and depth
+                beyond ``max_range`` are dropped, as are points outside the grid.
+            intrinsics: the 3x3 ``K``.
+            pose: ``(5,)`` camera pose ``(x, y, z, yaw, pitch)`` relative to the episode start.
+            class_index: ``(H, W)`` integer class per pixel; -1 means no detection.
+            confidence: ``(H, W)`` probability of ``class_index`` (default 1).
+            class_probs: ``(H, W, C)`` per-pixel class probabilities.
+            rgb: ``(H, W, 3)`` colour, uint8 (0-255) or float in [0, 1].
+
+        Returns:
+            The number of voxels this frame observed.
+
+        Raises:
+            ValueError: for wrong shapes (depth not 2D, K not 3x3, pose not
+                ``(5,)``, per-pixel inputs not of depth's ``(H, W)``, a class
+                count other than ``num_classes``), class indices outside
+                ``[-1, C)``, or both ``class_index`` and ``class_probs``.
+
+        Examples:
+            >>> vmap = SemanticVoxelMap(num_classes=2)
+            >>> k = torch.tensor([[1.0, 0, 0.5], [0, 1, 0.5], [0, 0, 1]])
+            >>> pose = torch.tensor([0.0, 0.0, 1.0, 0.0, 0.0])
+            >>> vmap.update(torch.ones(2, 2), k, pose, class_index=torch.ones(2, 2, dtype=int))
+            4
+        """
+        depth = check_depth(depth, device=self.device)
+        intrinsics = check_intrinsics(intrinsics, device=self.device)
+        pose = check_pose(pose, device=self.device)
+        labels = pixel_labels(
+            tuple(depth.shape),
+            num_classes=self.num_classes,
+            threshold=self.detection_threshold,
+            one_hot=self.one_hot,
+            class_index=class_index,
+            confidence=confidence,
+            class_probs=class_probs,
+            device=self.device,
+        )
+        colors = self._pixel_colors(rgb, depth.shape)
+        keys = self._pixel_keys(depth, intrinsics, pose)
+        frame = group_pixels(
+            keys,
+            sentinel=self._sentinel,
+            num_classes=self.num_classes,
+            labels=labels,
+            colors=None if colors is None else colors[0],
+        )
+        rows = self._store.rows(frame.keys)
+        self._fuse(rows, frame, colors)
+        if self.carve_free_space:
+            self._carve(depth, intrinsics, pose, rows)
+        return len(rows)
+
+    def _pixel_colors(
+        self, rgb: TensorLike | None, shape: torch.Size
+    ) -> tuple[torch.Tensor, float] | None:
+        """``(H * W, 3)`` float colours and the factor to [0, 1] (applied per voxel: cheaper)."""
+        if rgb is None:
+            return None
+        rgb = torch.as_tensor(rgb, device=self.device)
+        if tuple(rgb.shape) != (*shape, 3):
+            raise ValueError(f"rgb must have shape {(*shape, 3)}, got {tuple(rgb.shape)}")
+        if rgb.dtype == torch.uint8:  # summed exactly as integers, scaled per voxel
+            return rgb.reshape(-1, 3), 1.0 / 255.0
+        return rgb.reshape(-1, 3).to(torch.float32), 1.0
+
+    def _pixel_keys(
+        self, depth: torch.Tensor, intrinsics: torch.Tensor, pose: torch.Tensor
+    ) -> torch.Tensor:
+        """Each pixel's voxel key; dropped pixels get the sentinel (sorted last)."""
+        grid = self.grid
+        points, valid = _world_points(depth, intrinsics, pose, self.max_range)
+        index = grid.world_to_index(points, dim=0, dtype=grid.key_dtype)
+        valid &= grid.contains_index(index, dim=0)
+        return torch.where(valid, grid.ravel(index, dim=0), self._sentinel)
+
+    def _fuse(
+        self, rows: torch.Tensor, frame: FrameVoxels, colors: tuple[torch.Tensor, float] | None
+    ) -> None:
+        """Eq. 1 on the observed rows, plus occupancy, counts and colour."""
+        eps = self.epsilon
+        stats = self._store["stats"].index_select(0, rows)
+        # occupancy * eps + (1 - eps), count + 1, age + 1 (the decay m * eps of every class).
+        stats[:, OCCUPANCY:].mul_(self._observe_mul).add_(self._observe_add)
+        age = stats[:, AGE]
+        if colors is not None:
+            to_unit = colors[1]
+            frame_mean = frame.color_sums.div_(frame.pixel_counts[:, None] / to_unit)
+            mean = stats[:, RGB]
+            mean.add_((frame_mean - mean) / stats[:, COUNT, None])
+        scale = self._scale(age)
+        if len(frame.pair_cls):
+            flat = self._store["values"].view(-1)
+            at = rows[frame.pair_voxel] * self.num_classes + frame.pair_cls
+            # + v_geo * (1 - eps), divided by the row's scale; pairs are unique: no write clash.
+            added = frame.pair_geo * (1.0 - eps) / scale[frame.pair_voxel]
+            flat[at] = (flat[at].float() + added).to(self.dtype)
+        self._rescale(rows, stats, scale)
+        self._store["stats"].index_copy_(0, rows, stats)
+
+    def _scale(self, age: torch.Tensor) -> torch.Tensor:
+        """``eps ** age`` by table lookup: exact, and much faster than ``torch.pow`` on CPU."""
+        return self._scales[age.to(torch.int64)]
+
+    def _rescale(self, rows: torch.Tensor, stats: torch.Tensor, scale: torch.Tensor) -> None:
+        """Fold the scale into the values of rows that reached ``_max_age`` (``stats`` in place)."""
+        due = (stats[:, AGE] >= self._max_age).nonzero().squeeze(1)
+        if not len(due):
+            return
+        values = self._store["values"]
+        old = values.index_select(0, rows[due]).float()
+        values.index_copy_(0, rows[due], (old * scale[due, None]).to(self.dtype))
+        stats[due, AGE] = 0.0
+
+    # -- free-space carving ----------------------------------------------------------------------
+    def _carve(
+        self, depth: torch.Tensor, intrinsics: torch.Tensor, pose: torch.Tensor, hit: torch.Tensor
+    ) -> None:
+        """Eq. 1 with ``v_geo = 0`` on voxels seen through; prune the faded ones."""
+        store, eps = self._store, self.epsilon
+        free = in_front_of_surface(
+            self.centers,
+            self.grid.voxel_size,
+            depth,
+            intrinsics,
+            pose,
+            margin=self.carve_margin,
+            max_range=self.max_range,
+        )
+        observed = torch.zeros(store.size, dtype=torch.bool, device=self.device)
+        observed[hit] = True
+        rows = store.order[free]
+        rows = rows[~observed[rows]]
+        if not len(rows):
+            return
+        stats = store["stats"].index_select(0, rows)
+        stats[:, AGE].add_(1.0)
+        stats[:, OCCUPANCY].mul_(eps)
+        self._rescale(rows, stats, self._scale(stats[:, AGE]))
+        store["stats"].index_copy_(0, rows, stats)
+        store.remove(rows[stats[:, OCCUPANCY] < self.prune_below])
+
+    # -- queries ---------------------------------------------------------------------------------
+    def _plan_cells(self, cell_size: float | None) -> tuple[float, int, int]:
+        """Cell edge and the ``(nx, ny)`` cells covering the grid's x-y extent."""
+        size = self.grid.voxel_size
+        cell = size if cell_size is None else float(cell_size)
+        if not cell >= size * (1 - 1e-6):
+            raise ValueError(f"cell_size must be >= voxel_size={size}, got {cell_size!r}")
+        nx, ny, _ = self.grid.shape
+        return cell, math.ceil(nx * size / cell - 1e-6), math.ceil(ny * size / cell - 1e-6)
+
+    def _band_cells(
+        self, cell: float, ny: int, z_range: tuple[float, float]
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Rows of the voxels whose centre z lies in ``[low, high)``, and their flat cells."""
+        low, high = (float(v) for v in z_range)
+        if not low < high:
+            raise ValueError(f"z_range must be (low, high) with low < high, got {z_range!r}")
+        centers = self.centers
+        band = ((centers[:, 2] >= low) & (centers[:, 2] < high)).nonzero().squeeze(1)
+        lower = torch.tensor(self.grid.lower[:2], device=self.device)
+        # Binning voxel centres puts each voxel in exactly one cell for any cell size.
+        ij = ((centers[band, :2] - lower) / cell).floor().long()
+        return self._store.order[band], ij[:, 0] * ny + ij[:, 1]
+
+    def top_down(
+        self, *, cell_size: float | None = None, z_range: tuple[float, float] = (0.025, 2.5)
+    ) -> torch.Tensor:
+        """Top-down class map: per cell, the max over a height band of each class probability.
+
+        The default band keeps everything above the floor layer (its voxel
+        centres are at z = 0) and below the ceiling of the benchmark rooms (2.6 m).
+
+        Args:
+            cell_size: cell edge in metres, ``>= voxel_size`` (default: the voxel size).
+            z_range: ``(low, high)``: voxels whose centre z lies in ``[low, high)``.
+
+        Returns:
+            float32 ``(C, X, Y)``: ``out[c, i, j]`` covers
+            ``x in lower_x + [i, i + 1) * cell_size`` and likewise y (the axis
+            order of voxel indices).
+
+        Raises:
+            ValueError: for a cell smaller than a voxel or an empty band.
+
+        Examples:
+            >>> SemanticVoxelMap(num_classes=3).top_down(cell_size=0.25).shape
+            torch.Size([3, 64, 64])
+        """
+        cell, nx, ny = self._plan_cells(cell_size)
+        rows, cells = self._band_cells(cell, ny, z_range)
+        out = torch.zeros(nx * ny, self.num_classes, device=self.device)
+        index = cells[:, None].expand(-1, self.num_classes)
+        out.scatter_reduce_(0, index, self._probs_of(rows), "amax", include_self=True)
+        return out.T.reshape(self.num_classes, nx, ny)
+
+    def obstacles(
+        self,
+        *,
+        cell_size: float | None = None,
+        z_range: tuple[float, float] = (0.075, 1.8),
+        min_occupancy: float = 0.0,
+    ) -> torch.Tensor:
+        """2D obstacle grid for navigation: cells holding a voxel in the height band.
+
+        The default band starts one layer above the floor voxels (tolerating a
+        slightly noisy floor) and ends above the standing camera (1.5 m).
+
+        Args:
+            cell_size: cell edge in metres, ``>= voxel_size`` (default: the voxel size).
+            z_range: ``(low, high)``: voxels whose centre z lies in ``[low, high)``.
+            min_occupancy: only voxels with occupancy above this count.
+
+        Returns:
+            bool ``(X, Y)``, axes as in :meth:`top_down`.
+
+        Raises:
+            ValueError: for a cell smaller than a voxel or an empty band.
+
+        Examples:
+            >>> SemanticVoxelMap().obstacles(cell_size=0.25).shape
+            torch.Size([64, 64])
+        """
+        cell, nx, ny = self._plan_cells(cell_size)
+        rows, cells = self._band_cells(cell, ny, z_range)
+        solid = self._store["stats"][rows, OCCUPANCY] > min_occupancy
+        out = torch.zeros(nx * ny, dtype=torch.bool, device=self.device)
+        out[cells[solid]] = True
+        return out.view(nx, ny)
+
+    def crop(self, lower: Sequence[int], upper: Sequence[int]) -> torch.Tensor:
+        """Dense class probabilities of the voxel box ``[lower, upper)`` (zeros where unseen).
+
+        Args:
+            lower: voxel index ``(i, j, k)`` of the box's first voxel (may lie outside the grid).
+            upper: exclusive end ``(i, j, k)``, above ``lower`` on every axis.
+
+        Returns:
+            float32 ``(C, dx, dy, dz)`` with ``(dx, dy, dz) = upper - lower``.
+
+        Raises:
+            ValueError: if the box is empty or a corner is not three integers.
+
+        Examples:
+            >>> SemanticVoxelMap(num_classes=2).crop((0, 0, 0), (4, 5, 6)).shape
+            torch.Size([2, 4, 5, 6])
+        """
+        lo = torch.as_tensor(lower, dtype=torch.int64, device=self.device)
+        hi = torch.as_tensor(upper, dtype=torch.int64, device=self.device)
+        if lo.shape != (3,) or hi.shape != (3,) or not bool((hi > lo).all()):
+            raise ValueError(f"crop needs lower < upper, each (i, j, k); got {lower!r}, {upper!r}")
+        dx, dy, dz = (hi - lo).tolist()
+        index = self.indices
+        inside = ((index >= lo).all(1) & (index < hi).all(1)).nonzero().squeeze(1)
+        local = index[inside] - lo
+        out = torch.zeros(dx * dy * dz, self.num_classes, device=self.device)
+        out[(local[:, 0] * dy + local[:, 1]) * dz + local[:, 2]] = self._probs_of(
+            self._store.order[inside]
+        )
+        return out.T.reshape(self.num_classes, dx, dy, dz)
+
+    def class_voxels(
+        self, class_index: int, *, threshold: float = 0.0, world: bool = False
+    ) -> torch.Tensor:
+        """The voxels whose probability of ``class_index`` exceeds ``threshold``.
+
+        Args:
+            class_index: the class (e.g. ``envs.CLASS_INDEX["mug"]``).
+            threshold: strict lower bound on the probability (0 = any mass).
+            world: return world coordinates of the centres instead of indices.
+
+        Returns:
+            ``(M, 3)``: int64 voxel indices, or float32 world coordinates, in key order.
+
+        Raises:
+            ValueError: for a class outside ``[0, C)``.
+
+        Examples:
+            >>> SemanticVoxelMap(num_classes=2).class_voxels(1).shape
+            torch.Size([0, 3])
+        """
+        if not 0 <= int(class_index) < self.num_classes:
+            raise ValueError(f"class_index must be in [0, {self.num_classes}), got {class_index}")
+        values = self._probs_of(self._store.order, int(class_index))
+        index = self.grid.unravel(self._store.keys[values > threshold])
+        return self.grid.index_to_world(index) if world else index

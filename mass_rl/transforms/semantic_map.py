@@ -1,0 +1,251 @@
+"""The voxel semantic map as a torchrl observation ``Transform``.
+
+:class:`SemanticMapTransform` keeps, per env of the batch, one
+:class:`~mass_rl.mapping.SemanticVoxelMap` per phase, fuses every frame into
+the map of the frame's phase, and writes that map's top-down view under
+``("map", "top_down")``. It reads its inputs by configurable keys, so any
+env that gives depth, intrinsics and a pose (and per-pixel classes) can use it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.utils import NestedKey
+from torchrl.data import Bounded, Composite
+from torchrl.envs.transforms import Transform
+
+from mass_rl.mapping import SemanticVoxelMap
+
+__all__ = ["PHASE_NAMES", "SemanticMapTransform", "ground_truth_map_transform"]
+
+PHASE_NAMES = ("walkthrough", "unshuffle")
+
+
+class SemanticMapTransform(Transform):
+    """Build a semantic voxel map per env and phase from RGB-D frames.
+
+    At every step each env's frame is fused (paper Eq. 1) into the map of its
+    phase (``phase_key``); the walkthrough map survives the switch to the
+    unshuffle, and a reset clears both maps of the envs it resets (only
+    those: partial resets in batched envs leave the others alone). The
+    transform writes, per env, the current phase's top-down map
+    ``(C, X, Y)`` under ``(out_key, "top_down")`` and, with
+    ``both_phases=True``, each phase's under ``(out_key, "walkthrough")``
+    and ``(out_key, "unshuffle")``. Planners reach the 3D maps with
+    :meth:`voxel_map`.
+
+    Args:
+        depth_key: keyword-only; planar depth ``(H, W)``, metres.
+        intrinsics_key: keyword-only; the 3x3 ``K``.
+        pose_key: keyword-only; ``(x, y, z, yaw, pitch)`` relative to the episode start.
+        phase_key: keyword-only; the phase index (0 walkthrough, 1 unshuffle);
+            ``None`` for single-phase envs (everything goes to phase 0).
+        rgb_key: keyword-only; uint8 ``(H, W, 3)`` colour for the voxels'
+            mean colour, or ``None``.
+        class_index_key: keyword-only; integer class per pixel ``(H, W)``
+            (-1: none), or ``None`` when ``class_probs_key`` is given.
+        confidence_key: keyword-only; the probability of ``class_index_key``'s
+            class ``(H, W)``; ``None`` means confidence 1.
+        class_probs_key: keyword-only; per-pixel class probabilities ``(H, W, C)``.
+        out_key: keyword-only; where the outputs go (default ``"map"``).
+        cell_size: keyword-only; top-down cell edge, metres (default 0.25, the
+            navigation lattice).
+        z_range: keyword-only; the height band of the top-down max (default:
+            above the floor layer, below the ceiling).
+        both_phases: keyword-only; also write both phases' top-down maps.
+        map_options: keyword-only; options of every
+            :class:`~mass_rl.mapping.SemanticVoxelMap` (``grid``,
+            ``num_classes``, ``detection_threshold``, ``carve_free_space``, ...).
+
+    Raises:
+        ValueError: when the class inputs are missing or doubly given.
+
+    Examples:
+        >>> from torchrl.envs import TransformedEnv
+        >>> from envs import RearrangeEnv
+        >>> env = TransformedEnv(
+        ...     RearrangeEnv(width=64, height=64, privileged=True), ground_truth_map_transform()
+        ... )
+        >>> env.rollout(3)["next", "map", "top_down"].shape
+        torch.Size([3, 66, 64, 64])
+    """
+
+    def __init__(
+        self,
+        *,
+        depth_key: NestedKey = "depth",
+        intrinsics_key: NestedKey = "intrinsics",
+        pose_key: NestedKey = "pose",
+        phase_key: NestedKey | None = "phase",
+        rgb_key: NestedKey | None = "rgb",
+        class_index_key: NestedKey | None = "class_index",
+        confidence_key: NestedKey | None = None,
+        class_probs_key: NestedKey | None = None,
+        out_key: NestedKey = "map",
+        cell_size: float = 0.25,
+        z_range: tuple[float, float] = (0.025, 2.5),
+        both_phases: bool = False,
+        map_options: Mapping[str, Any] | None = None,
+    ):
+        if (class_index_key is None) == (class_probs_key is None):
+            raise ValueError(
+                "give exactly one of class_index_key (with an optional confidence_key) and "
+                f"class_probs_key; got {class_index_key!r} and {class_probs_key!r}"
+            )
+        if confidence_key is not None and class_index_key is None:
+            raise ValueError("confidence_key goes with class_index_key, not class_probs_key")
+        self._inputs = {
+            "depth": depth_key,
+            "intrinsics": intrinsics_key,
+            "pose": pose_key,
+            "phase": phase_key,
+            "rgb": rgb_key,
+            "class_index": class_index_key,
+            "confidence": confidence_key,
+            "class_probs": class_probs_key,
+        }
+        out = _as_tuple(out_key)
+        names = ("top_down", *(PHASE_NAMES if both_phases else ()))
+        super().__init__(
+            in_keys=[key for key in self._inputs.values() if key is not None],
+            out_keys=[(*out, name) for name in names],
+        )
+        self.map_options = dict(map_options or {})
+        self.cell_size = float(cell_size)
+        self.z_range = tuple(z_range)
+        self.both_phases = bool(both_phases)
+        probe = self._new_map()  # validates the options and gives the output shape
+        self._top_down_shape = tuple(self._top_down(probe).shape)
+        self._maps: list[list[SemanticVoxelMap]] = []
+        self._outputs: list[dict[str, torch.Tensor]] = []
+
+    # -- access for planners ---------------------------------------------------------------------
+    @property
+    def num_envs(self) -> int:
+        """Envs whose maps this transform holds (the batch, flattened)."""
+        return len(self._maps)
+
+    def voxel_map(self, env_index: int = 0, phase: int = 0) -> SemanticVoxelMap:
+        """The 3D map of one env (flat index into the batch) and phase.
+
+        Raises:
+            IndexError: before the first reset, or for an env or phase out of range.
+        """
+        if not 0 <= env_index < len(self._maps):
+            raise IndexError(f"env_index {env_index} is outside the {len(self._maps)} maps held")
+        if not 0 <= phase < len(PHASE_NAMES):
+            raise IndexError(f"phase must be 0 (walkthrough) or 1 (unshuffle), got {phase}")
+        return self._maps[env_index][phase]
+
+    # -- torchrl hooks ---------------------------------------------------------------------------
+    def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
+        frames = next_tensordict.reshape(-1)
+        self._ensure_envs(frames.batch_size[0])
+        for index in range(frames.batch_size[0]):
+            self._fuse(index, frames[index])
+        return self._write(next_tensordict)
+
+    def _reset(
+        self, tensordict: TensorDictBase | None, tensordict_reset: TensorDictBase
+    ) -> TensorDictBase:
+        frames = tensordict_reset.reshape(-1)
+        n = frames.batch_size[0]
+        self._ensure_envs(n)
+        reset = None if tensordict is None else tensordict.get("_reset", None)
+        mask = torch.ones(n, dtype=torch.bool) if reset is None else reset.reshape(n, -1).any(-1)
+        for index in mask.nonzero().flatten().tolist():
+            for vmap in self._maps[index]:
+                vmap.clear()
+            self._fuse(index, frames[index])
+        return self._write(tensordict_reset)
+
+    def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        batch = observation_spec.shape
+        spec = Bounded(0.0, 1.0, (*batch, *self._top_down_shape), dtype=torch.float32)
+        for key in self.out_keys:
+            observation_spec[key] = spec.clone()
+        return observation_spec
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        raise RuntimeError(
+            "SemanticMapTransform is stateful (it accumulates maps over an episode); use it "
+            "inside a TransformedEnv, not on stored data"
+        )
+
+    # -- internals -------------------------------------------------------------------------------
+    def _new_map(self) -> SemanticVoxelMap:
+        return SemanticVoxelMap(**self.map_options)
+
+    def _ensure_envs(self, n: int) -> None:
+        """One pair of maps per env; the batch size is fixed once known."""
+        if not self._maps:
+            self._maps = [[self._new_map() for _ in PHASE_NAMES] for _ in range(n)]
+            empty = torch.zeros(self._top_down_shape)
+            self._outputs = [dict.fromkeys(("top_down", *PHASE_NAMES), empty) for _ in range(n)]
+        elif len(self._maps) != n:
+            raise ValueError(
+                f"this SemanticMapTransform holds maps for {len(self._maps)} envs, got a batch "
+                f"of {n}; use one transform per env (or per batched env)"
+            )
+
+    def _fuse(self, index: int, frame: TensorDictBase) -> None:
+        phase = self._phase_of(frame)
+        vmap = self._maps[index][phase]
+        get = {name: None if key is None else frame.get(key) for name, key in self._inputs.items()}
+        vmap.update(
+            get["depth"],
+            get["intrinsics"],
+            get["pose"],
+            class_index=get["class_index"],
+            confidence=get["confidence"],
+            class_probs=get["class_probs"],
+            rgb=get["rgb"],
+        )
+        self._outputs[index][PHASE_NAMES[phase]] = self._top_down(vmap)
+        self._outputs[index]["top_down"] = self._outputs[index][PHASE_NAMES[phase]]
+
+    def _phase_of(self, frame: TensorDictBase) -> int:
+        key = self._inputs["phase"]
+        phase = 0 if key is None else int(frame.get(key).reshape(-1)[0])
+        if not 0 <= phase < len(PHASE_NAMES):
+            raise ValueError(f"{key!r} must be 0 (walkthrough) or 1 (unshuffle), got {phase}")
+        return phase
+
+    def _top_down(self, vmap: SemanticVoxelMap) -> torch.Tensor:
+        return vmap.top_down(cell_size=self.cell_size, z_range=self.z_range)
+
+    def _write(self, tensordict: TensorDictBase) -> TensorDictBase:
+        batch = tensordict.batch_size
+        for key in self.out_keys:
+            name = key[-1]
+            stacked = torch.stack([out[name] for out in self._outputs])
+            tensordict.set(key, stacked.reshape(*batch, *self._top_down_shape))
+        return tensordict
+
+
+def ground_truth_map_transform(**options) -> SemanticMapTransform:
+    """A :class:`SemanticMapTransform` fed by the simulator's ground-truth segmentation.
+
+    The "GT Segmentation" setting: class index from ``("privileged", "semantic")``
+    with confidence 1, so the env must be built with ``privileged=True``.
+
+    Args:
+        **options: keyword-only; any other :class:`SemanticMapTransform` option.
+
+    Returns:
+        The transform.
+
+    Examples:
+        >>> transform = ground_truth_map_transform(both_phases=True)
+        >>> transform.out_keys[0]
+        ('map', 'top_down')
+    """
+    return SemanticMapTransform(class_index_key=("privileged", "semantic"), **options)
+
+
+def _as_tuple(key: NestedKey | Sequence[str]) -> tuple[str, ...]:
+    return (key,) if isinstance(key, str) else tuple(key)

@@ -1,0 +1,56 @@
+"""The walkthrough-map figure: an oracle walkthrough, a map inside the room, a PNG."""
+
+from __future__ import annotations
+
+import math
+
+import matplotlib.image as mpimg
+import numpy as np
+import torch
+from torchrl.envs import TransformedEnv
+
+from envs import CLASS_INDEX, RearrangeEnv, TaskKey
+from mass_rl.evaluation.show_map import (
+    FILE,
+    main,
+    oracle_coverage_walkthrough,
+    render_walkthrough_map,
+    start_frame,
+)
+from mass_rl.transforms import ground_truth_map_transform
+
+KEY = TaskKey("val", "bedroom", 0, 20, 0)
+
+
+def test_walkthrough_map_lies_inside_the_room_and_finds_its_furniture():
+    env = TransformedEnv(
+        RearrangeEnv(tasks=KEY, width=48, height=48, privileged=True),
+        ground_truth_map_transform(),
+    )
+    try:
+        steps = oracle_coverage_walkthrough(env, env.reset())
+        assert 10 < steps <= 250 and env.base_env.sim.phase == 1
+        vmap, task = env.transform.voxel_map(0, 0), env.base_env.sim.task
+    finally:
+        env.close()
+    x, y, yaw = start_frame(task)
+    rel = vmap.centers[:, :2].double()
+    c, s = math.cos(yaw), math.sin(yaw)
+    world = torch.stack([x + c * rel[:, 0] - s * rel[:, 1], y + s * rel[:, 0] + c * rel[:, 1]], 1)
+    margin = 0.15  # walls have thickness; a voxel is 5 cm
+    assert world[:, 0].min() > -margin and world[:, 0].max() < task.scene.width + margin
+    assert world[:, 1].min() > -margin and world[:, 1].max() < task.scene.depth + margin
+    bed = vmap.class_voxels(CLASS_INDEX["bed"], threshold=0.3)
+    assert len(bed) > 0, "the coverage walkthrough sees the bed"
+
+
+def test_render_writes_a_nonblank_png(tmp_path):
+    path = render_walkthrough_map(KEY, tmp_path / "out", width=32, height=32)
+    assert path.name == FILE and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    image = mpimg.imread(path)
+    assert image.shape[1] > 1000 and float(np.std(image[..., :3])) > 0.05
+
+
+def test_bad_arguments_exit_2(capsys):
+    assert main(["scene=999"]) == 2
+    assert "scene" in capsys.readouterr().err

@@ -1,0 +1,627 @@
+"""SemanticVoxelMap: Eq. 1 on hand-computed cases, analytic scenes, queries, carving, memory.
+
+Scenes are rendered analytically (ray / box intersection with the same
+camera conventions as the simulator), so every expected voxel is known.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+import torch
+
+import envs
+from envs.sim.camera import Camera
+from mass_rl.mapping import (
+    PixelLabels,
+    SemanticVoxelMap,
+    SparseRows,
+    VoxelGrid,
+    backproject_depth,
+    camera_rotation,
+    group_pixels,
+    pixel_labels,
+    pixel_rays,
+)
+from mass_rl.mapping import frame as frame_module
+from mass_rl.mapping import storage as storage_module
+
+C = 6  # classes in the small maps
+BOX, OTHER = 3, 4  # class indices used for boxes
+
+
+# -- analytic scenes ---------------------------------------------------------------------------
+def render(pose, k, height, width, boxes=(), floor=True):
+    """Planar depth and class per pixel of axis-aligned boxes ``(lo, hi, cls)`` and the floor."""
+    pose = torch.as_tensor(pose, dtype=torch.float32)
+    dirs = camera_rotation(pose) @ pixel_rays(k, height, width)  # world step per metre of depth
+    origin = pose[:3, None]
+    best = torch.full((height * width,), math.inf)
+    cls = torch.full((height * width,), -1, dtype=torch.int64)
+    if floor:
+        t = torch.where(dirs[2] < 0, -origin[2] / dirs[2], math.inf)
+        best, cls = torch.where(t < best, t, best), torch.where(t < best, 0, cls)
+    for lo, hi, c in boxes:
+        t1 = (torch.tensor(lo)[:, None] - origin) / dirs
+        t2 = (torch.tensor(hi)[:, None] - origin) / dirs
+        near, far = torch.minimum(t1, t2).amax(0), torch.maximum(t1, t2).amin(0)
+        hit = (far >= near) & (near > 0) & (near < best)
+        best, cls = torch.where(hit, near, best), torch.where(hit, c, cls)
+    depth = torch.where(torch.isfinite(best), best, 0.0)
+    return depth.view(height, width), cls.view(height, width)
+
+
+def intrinsics(width=64, height=64, fov=90.0) -> torch.Tensor:
+    return torch.from_numpy(Camera(width, height, fov).intrinsics())
+
+
+def box_distance(points: torch.Tensor, lo, hi) -> torch.Tensor:
+    """Unsigned distance of points to the surface of the box ``[lo, hi]``."""
+    lo, hi = torch.tensor(lo), torch.tensor(hi)
+    outside = torch.maximum(torch.maximum(lo - points, points - hi), torch.zeros(())).norm(dim=1)
+    inside = torch.minimum(points - lo, hi - points).amin(1).clamp(min=0)
+    return torch.where(outside > 0, outside, inside)
+
+
+# One voxel seen by a 2x2 image: every pixel lands in voxel (200, 160, 22).
+ONE_K = torch.tensor([[200.0, 0, 0.5], [0, 200, 0.5], [0, 0, 1]])
+ONE_POSE = torch.tensor([0.0, 0.025, 1.0, 0.0, 0.0])
+ONE_DEPTH = torch.full((2, 2), 2.01)
+
+
+def one_voxel_frame(vmap, cls, conf=None, **kwargs):
+    cls = torch.as_tensor(cls).view(2, 2)
+    conf = None if conf is None else torch.as_tensor(conf, dtype=torch.float32).view(2, 2)
+    return vmap.update(ONE_DEPTH, ONE_K, ONE_POSE, class_index=cls, confidence=conf, **kwargs)
+
+
+# -- Eq. 1 on hand-computed examples -----------------------------------------------------------
+@pytest.mark.parametrize(("dtype", "tol"), [(torch.float32, 1e-6), (torch.float16, 1e-3)])
+class TestEquationOne:
+    def test_seen_as_a_then_b(self, dtype, tol):
+        vmap = SemanticVoxelMap(num_classes=C, dtype=dtype)
+        assert one_voxel_frame(vmap, [1, 1, 1, 1]) == 1
+        assert vmap.indices.tolist() == [[200, 160, 22]]
+        torch.testing.assert_close(vmap.probs[0, :3], torch.tensor([0, 0.5, 0]), atol=tol, rtol=0)
+        one_voxel_frame(vmap, [2, 2, 2, 2])
+        torch.testing.assert_close(
+            vmap.probs[0, :3], torch.tensor([0, 0.25, 0.5]), atol=tol, rtol=0
+        )
+        # 2 pixels of class 1 (p = 1) and 2 of class 2 (p = 0.95): v_geo = (0.5, 0.475).
+        one_voxel_frame(vmap, [1, 1, 2, 2], [1.0, 1.0, 0.95, 0.95])
+        expected = torch.tensor([0, 0.125 + 0.25, 0.25 + 0.2375])
+        torch.testing.assert_close(vmap.probs[0, :3], expected, atol=tol, rtol=0)
+        assert vmap.probs[0, 3:].abs().max() == 0
+        torch.testing.assert_close(vmap.occupancy, torch.tensor([0.875]))
+        assert vmap.counts.tolist() == [3]
+
+    def test_mixed_voxel_takes_the_pixel_mean(self, dtype, tol):
+        vmap = SemanticVoxelMap(num_classes=C, dtype=dtype)
+        one_voxel_frame(vmap, [1, 2, 2, 2])
+        torch.testing.assert_close(
+            vmap.probs[0, :3], torch.tensor([0, 0.125, 0.375]), atol=tol, rtol=0
+        )
+
+    def test_pixels_below_threshold_add_no_class_mass(self, dtype, tol):
+        vmap = SemanticVoxelMap(num_classes=C, dtype=dtype)
+        one_voxel_frame(vmap, [1, 1, 1, 1], [1.0, 1.0, 0.8, 0.8])  # 2 of 4 pixels pass
+        torch.testing.assert_close(vmap.probs[0, 1], torch.tensor(0.25), atol=tol, rtol=0)
+        torch.testing.assert_close(vmap.occupancy, torch.tensor([0.5]))
+
+    def test_unconfident_voxel_is_occupied_but_classless(self, dtype, tol):
+        vmap = SemanticVoxelMap(num_classes=C, dtype=dtype)
+        one_voxel_frame(vmap, [1, 1, 1, 1], [0.8] * 4)
+        assert vmap.num_voxels == 1 and vmap.counts.tolist() == [1]
+        assert vmap.probs.abs().max() == 0
+        torch.testing.assert_close(vmap.occupancy, torch.tensor([0.5]))
+        one_voxel_frame(vmap, [1, 1, 1, 1])
+        one_voxel_frame(vmap, [1, 1, 1, 1], [0.8] * 4)  # seen, nothing detected: mass decays
+        torch.testing.assert_close(vmap.probs[0, 1], torch.tensor(0.25), atol=tol, rtol=0)
+
+    def test_no_detection_label(self, dtype, tol):
+        vmap = SemanticVoxelMap(num_classes=C, dtype=dtype)
+        one_voxel_frame(vmap, [1, -1, -1, -1])
+        torch.testing.assert_close(vmap.probs[0, 1], torch.tensor(0.125), atol=tol, rtol=0)
+        assert vmap.probs[0, 0] == 0
+
+    def test_frame_without_segmentation_only_decays(self, dtype, tol):
+        vmap = SemanticVoxelMap(num_classes=C, dtype=dtype)
+        one_voxel_frame(vmap, [1, 1, 1, 1])
+        vmap.update(ONE_DEPTH, ONE_K, ONE_POSE)
+        torch.testing.assert_close(vmap.probs[0, 1], torch.tensor(0.25), atol=tol, rtol=0)
+        torch.testing.assert_close(vmap.occupancy, torch.tensor([0.75]))
+
+
+class TestClassProbabilities:
+    def test_same_as_index_and_confidence(self):
+        conf = torch.tensor([1.0, 0.95, 0.8, 0.92])
+        cls = torch.tensor([1, 2, 2, 5])
+        by_index = SemanticVoxelMap(num_classes=C, dtype=torch.float32)
+        one_voxel_frame(by_index, cls, conf)
+        probs = torch.zeros(4, C)
+        probs[torch.arange(4), cls] = conf
+        probs[torch.arange(4), 0] += (1 - conf) / 2  # the rest of the mass, below threshold
+        by_probs = SemanticVoxelMap(num_classes=C, dtype=torch.float32)
+        by_probs.update(ONE_DEPTH, ONE_K, ONE_POSE, class_probs=probs.view(2, 2, C))
+        torch.testing.assert_close(by_probs.probs, by_index.probs)
+
+    def test_low_threshold_keeps_every_passing_class(self):
+        vmap = SemanticVoxelMap(num_classes=C, detection_threshold=0.3, dtype=torch.float32)
+        probs = torch.tensor([0.0, 0.4, 0.35, 0.25, 0.0, 0.0]).expand(2, 2, C)
+        vmap.update(ONE_DEPTH, ONE_K, ONE_POSE, class_probs=probs)
+        torch.testing.assert_close(vmap.probs[0, :4], torch.tensor([0, 0.2, 0.175, 0]))
+        torch.testing.assert_close(vmap.occupancy, torch.tensor([0.5]))
+
+    def test_threshold_one_half_lets_a_tie_pass_twice(self):
+        vmap = SemanticVoxelMap(num_classes=C, detection_threshold=0.5, dtype=torch.float32)
+        probs = torch.tensor([0.0, 0.5, 0.5, 0.0, 0.0, 0.0]).expand(2, 2, C)
+        vmap.update(ONE_DEPTH, ONE_K, ONE_POSE, class_probs=probs)
+        torch.testing.assert_close(vmap.probs[0, :3], torch.tensor([0, 0.25, 0.25]))
+
+    def test_one_hot(self):
+        vmap = SemanticVoxelMap(num_classes=C, one_hot=True, dtype=torch.float32)
+        one_voxel_frame(vmap, [1, 1, 1, 1], [0.95] * 4)
+        torch.testing.assert_close(vmap.probs[0, 1], torch.tensor(0.5))
+
+
+# -- inputs ------------------------------------------------------------------------------------
+class TestInputs:
+    def test_nan_inf_and_zero_depth_are_dropped(self):
+        vmap = SemanticVoxelMap(num_classes=C, dtype=torch.float32)
+        depth = torch.tensor([[2.01, math.nan], [math.inf, 0.0]])
+        labels = torch.tensor([[1, 2], [2, 2]])
+        assert vmap.update(depth, ONE_K, ONE_POSE, class_index=labels) == 1
+        torch.testing.assert_close(vmap.probs[0, :3], torch.tensor([0, 0.5, 0]))
+        assert vmap.update(torch.full((2, 2), math.nan), ONE_K, ONE_POSE) == 0
+        assert vmap.counts.tolist() == [1]
+
+    def test_numpy_inputs(self):
+        vmap = SemanticVoxelMap(num_classes=C)
+        n = vmap.update(
+            ONE_DEPTH.numpy(), ONE_K.numpy(), ONE_POSE.numpy(), class_index=np.ones((2, 2), int)
+        )
+        assert n == 1
+
+    def test_colour_is_the_running_mean_over_frames(self):
+        vmap = SemanticVoxelMap(num_classes=C)
+        red = torch.tensor([255, 0, 0], dtype=torch.uint8).expand(2, 2, 3)
+        blue = torch.tensor([0.0, 0.0, 1.0]).expand(2, 2, 3)
+        vmap.update(ONE_DEPTH, ONE_K, ONE_POSE, rgb=red)
+        torch.testing.assert_close(vmap.colors, torch.tensor([[1.0, 0, 0]]))
+        vmap.update(ONE_DEPTH, ONE_K, ONE_POSE, rgb=blue)
+        torch.testing.assert_close(vmap.colors, torch.tensor([[0.5, 0, 0.5]]))
+
+    def test_colour_is_the_pixel_mean_within_a_frame(self):
+        vmap = SemanticVoxelMap(num_classes=C)
+        rgb = torch.tensor([[[1.0, 0, 0], [0, 1.0, 0]], [[0, 0, 1.0], [1.0, 1.0, 1.0]]])
+        vmap.update(ONE_DEPTH, ONE_K, ONE_POSE, rgb=rgb)
+        torch.testing.assert_close(vmap.colors, torch.tensor([[0.5, 0.5, 0.5]]))
+
+
+class TestErrors:
+    @pytest.fixture
+    def vmap(self):
+        return SemanticVoxelMap(num_classes=C)
+
+    @pytest.mark.parametrize(
+        ("kwargs", "message"),
+        [
+            ({"depth": torch.ones(4)}, r"depth must be a 2D \(H, W\)"),
+            ({"intrinsics": torch.eye(4)}, r"intrinsics K must have shape \(3, 3\)"),
+            ({"pose": torch.zeros(4)}, r"pose must have shape \(5,\)"),
+            (
+                {"class_probs": torch.zeros(2, 2, C - 1)},
+                r"class_probs must have shape .*\(2, 2, 6\)",
+            ),
+            ({"class_probs": torch.zeros(2, 3, C)}, r"class_probs must have shape .*\(2, 2, 6\)"),
+            ({"class_index": torch.zeros(2, 3, dtype=int)}, r"class_index must have .*\(2, 2\)"),
+            ({"class_index": torch.zeros(2, 2)}, "class_index must hold integers"),
+            ({"class_index": torch.full((2, 2), C)}, r"class_index values must be in \[-1, 6\)"),
+            ({"class_index": torch.full((2, 2), -2)}, r"class_index values must be in \[-1, 6\)"),
+            (
+                {"class_index": torch.zeros(2, 2, dtype=int), "confidence": torch.ones(4)},
+                r"confidence must have .*\(2, 2\)",
+            ),
+            ({"confidence": torch.ones(2, 2)}, "confidence was given without class_index"),
+            (
+                {"class_index": torch.zeros(2, 2, dtype=int), "class_probs": torch.zeros(2, 2, C)},
+                "either class_index",
+            ),
+            ({"rgb": torch.zeros(2, 2, 4)}, r"rgb must have shape \(2, 2, 3\)"),
+        ],
+    )
+    def test_bad_inputs_raise(self, vmap, kwargs, message):
+        args = {"depth": ONE_DEPTH, "intrinsics": ONE_K, "pose": ONE_POSE, **kwargs}
+        depth, k, pose = args.pop("depth"), args.pop("intrinsics"), args.pop("pose")
+        with pytest.raises(ValueError, match=message):
+            vmap.update(depth, k, pose, **args)
+        assert vmap.num_voxels == 0  # nothing was written
+
+    def test_default_class_count_is_the_class_table(self):
+        vmap = SemanticVoxelMap()
+        assert vmap.num_classes == len(envs.CLASSES) == 66
+        with pytest.raises(ValueError, match=r"\(2, 2, 66\)"):
+            vmap.update(ONE_DEPTH, ONE_K, ONE_POSE, class_probs=torch.zeros(2, 2, 65))
+
+    @pytest.mark.parametrize(
+        "kwargs",
+        [
+            {"num_classes": 0},
+            {"epsilon": 1.0},
+            {"epsilon": 0.0},
+            {"detection_threshold": 1.5},
+            {"max_range": -1.0},
+            {"dtype": torch.bfloat16},
+            {"carve_margin": -0.1},
+            {"prune_below": 1.0},
+        ],
+    )
+    def test_bad_options(self, kwargs):
+        with pytest.raises(ValueError):
+            SemanticVoxelMap(**kwargs)
+
+    def test_bad_query_arguments(self, vmap):
+        with pytest.raises(ValueError, match="cell_size"):
+            vmap.top_down(cell_size=0.01)
+        with pytest.raises(ValueError, match="z_range"):
+            vmap.obstacles(z_range=(1.0, 0.5))
+        with pytest.raises(ValueError, match="crop"):
+            vmap.crop((0, 0, 0), (0, 4, 4))
+        with pytest.raises(ValueError, match="class_index"):
+            vmap.class_voxels(C)
+
+
+# -- analytic scenes ---------------------------------------------------------------------------
+BOX_LO, BOX_HI = (1.5, -0.3, 0.0), (1.9, 0.3, 0.6)
+SIDE_POSE = torch.tensor([0.0, 0.01, 1.0, 0.05, math.radians(30)])
+
+
+class TestScenes:
+    def test_box_voxels_lie_on_its_surface(self):
+        k = intrinsics()
+        depth, cls = render(SIDE_POSE, k, 64, 64, [(BOX_LO, BOX_HI, BOX)])
+        vmap = SemanticVoxelMap(num_classes=C)
+        vmap.update(depth, k, SIDE_POSE, class_index=cls)
+        centers = vmap.class_voxels(BOX, world=True)
+        assert len(centers) > 30
+        assert box_distance(centers, BOX_LO, BOX_HI).max() <= vmap.grid.voxel_size
+        floor = vmap.class_voxels(0)
+        assert len(floor) > 100 and (floor[:, 2] == 2).all()  # the floor is one layer, at z = 0
+
+    def test_keys_match_backprojection(self):
+        k = intrinsics(48, 32, 75.0)
+        depth, cls = render(SIDE_POSE, k, 32, 48, [(BOX_LO, BOX_HI, BOX)])
+        vmap = SemanticVoxelMap(num_classes=C)
+        vmap.update(depth, k, SIDE_POSE, class_index=cls)
+        points = backproject_depth(depth, k, SIDE_POSE, grid=vmap.grid).points
+        expected = torch.unique(vmap.grid.ravel(vmap.grid.world_to_index(points)))
+        assert torch.equal(vmap.keys, expected)
+
+    @pytest.mark.parametrize(
+        ("dtype", "eps", "tol", "rescales"),
+        [
+            (torch.float32, 0.5, 1e-5, False),
+            (torch.float16, 0.5, 2e-3, True),
+            (torch.float32, 0.1, 1e-5, True),
+            (torch.float16, 0.3, 2e-3, True),
+        ],
+    )
+    def test_matches_a_dense_reference_over_many_frames(self, dtype, eps, tol, rescales):
+        grid = VoxelGrid.from_bounds((-0.5, -1.0, -0.05), (2.5, 1.0, 1.05), voxel_size=0.1)
+        k = intrinsics(24, 24, 90.0)
+        g = torch.Generator().manual_seed(0)
+        vmap = SemanticVoxelMap(grid=grid, num_classes=C, dtype=dtype, epsilon=eps)
+        assert (vmap._max_age < 24) == rescales  # rows seen 24 times get rescaled (or not)
+        dense = torch.zeros(grid.num_cells, C, dtype=torch.float64)
+        for _ in range(24):
+            pose = SIDE_POSE + torch.randn(5, generator=g) * torch.tensor(
+                [0.05, 0.05, 0, 0.05, 0.05]
+            )
+            cls_box = int(torch.randint(1, C, (1,), generator=g))
+            depth, cls = render(pose, k, 24, 24, [(BOX_LO, BOX_HI, cls_box)])
+            conf = 0.7 + 0.3 * torch.rand(24, 24, generator=g)
+            vmap.update(depth, k, pose, class_index=cls, confidence=conf)
+            _dense_update(dense, grid, depth, k, pose, cls, conf, eps)
+        ours = vmap.crop((0, 0, 0), grid.shape).permute(1, 2, 3, 0).reshape(-1, C)
+        torch.testing.assert_close(ours.double(), dense, atol=tol, rtol=0)
+
+    def test_deterministic(self):
+        k = intrinsics()
+        depth, cls = render(SIDE_POSE, k, 64, 64, [(BOX_LO, BOX_HI, BOX)])
+        maps = [SemanticVoxelMap(num_classes=C) for _ in range(2)]
+        for vmap in maps:
+            for _ in range(3):
+                vmap.update(depth, k, SIDE_POSE, class_index=cls)
+        assert torch.equal(maps[0].keys, maps[1].keys)
+        assert torch.equal(maps[0].probs, maps[1].probs)
+
+
+def _dense_update(dense, grid, depth, k, pose, cls, conf, eps):
+    """Eq. 1 over the whole grid, straight from its definition (the test's reference)."""
+    out = backproject_depth(depth, k, pose, grid=grid)
+    keys = grid.ravel(grid.world_to_index(out.points))
+    labels = cls.reshape(-1)[out.pixels]
+    weight = (conf.reshape(-1)[out.pixels] * (conf.reshape(-1)[out.pixels] >= 0.9)).double()
+    weight = weight * (labels >= 0)
+    voxels, inverse, counts = torch.unique(keys, return_inverse=True, return_counts=True)
+    v_geo = torch.zeros(len(voxels), C, dtype=torch.float64)
+    v_geo.index_put_((inverse, labels.clamp(min=0)), weight, accumulate=True)
+    v_mask = torch.zeros(grid.num_cells, 1, dtype=torch.float64)
+    v_mask[voxels] = 1.0
+    full = torch.zeros_like(dense)
+    full[voxels] = v_geo / counts[:, None]
+    dense.copy_(dense * (1 - v_mask * (1 - eps)) + full * (1 - eps))
+
+
+# -- queries on a hand-built map ---------------------------------------------------------------
+TOP_POSE = torch.tensor([0.025, 0.025, 2.0, 0.0, math.pi / 2])  # straight down from 2 m
+TOP_LO, TOP_HI = (-0.25, -0.25, 0.0), (0.25, 0.25, 0.5)  # top face at a voxel centre
+
+
+@pytest.fixture(scope="module")
+def top_map():
+    k = intrinsics(96, 96, 90.0)
+    depth, cls = render(TOP_POSE, k, 96, 96, [(TOP_LO, TOP_HI, BOX)])
+    vmap = SemanticVoxelMap(num_classes=C)
+    vmap.update(depth, k, TOP_POSE, class_index=cls)
+    return vmap
+
+
+class TestQueries:
+    def test_top_down_at_a_coarse_cell(self, top_map):
+        plan = top_map.top_down(cell_size=0.25)
+        assert plan.shape == (C, 64, 64)
+        expected = torch.zeros(64, 64)
+        expected[31:33, 31:33] = 0.5  # cells [-0.25, 0) and [0, 0.25) along x and y
+        torch.testing.assert_close(plan[BOX], expected)
+        assert plan[0].max() == 0  # the floor layer is below the default band
+        assert plan[0].sum() == 0 and plan[[1, 2, 4, 5]].max() == 0
+
+    def test_top_down_band_and_voxel_cells(self, top_map):
+        assert top_map.top_down(cell_size=0.25, z_range=(-0.05, 0.05))[0].max() == 0.5
+        fine = top_map.top_down()
+        assert fine.shape == (C, 320, 320)
+        assert torch.equal(fine[BOX].nonzero().unique(dim=0), _square(155, 165))
+
+    def test_obstacles(self, top_map):
+        obstacles = top_map.obstacles(cell_size=0.25)
+        assert obstacles.dtype == torch.bool and obstacles.shape == (64, 64)
+        assert obstacles.nonzero().tolist() == [[31, 31], [31, 32], [32, 31], [32, 32]]
+        assert not top_map.obstacles(cell_size=0.25, min_occupancy=0.5).any()
+        assert not top_map.obstacles(cell_size=0.25, z_range=(0.6, 1.8)).any()
+
+    def test_crop(self, top_map):
+        crop = top_map.crop((150, 150, 5), (170, 172, 20))
+        assert crop.shape == (C, 20, 22, 15)
+        box = crop[BOX].nonzero()
+        assert set(box[:, 2].tolist()) == {12 - 5}  # the top face, voxel layer 12
+        assert torch.equal(box[:, :2].unique(dim=0), _square(5, 15))
+        assert crop[BOX].max() == 0.5
+
+    def test_class_voxels(self, top_map):
+        index = top_map.class_voxels(BOX)
+        assert len(index) == 100 and (index[:, 2] == 12).all()
+        centres = top_map.class_voxels(BOX, world=True)
+        torch.testing.assert_close(centres[:, 2], torch.full((100,), 0.5))
+        assert len(top_map.class_voxels(BOX, threshold=0.5)) == 0
+        assert len(top_map.class_voxels(BOX, threshold=0.4)) == 100
+
+    def test_voxel_coordinates(self, top_map):
+        torch.testing.assert_close(top_map.centers, top_map.grid.index_to_world(top_map.indices))
+        assert torch.all(top_map.keys[1:] > top_map.keys[:-1])
+
+
+def _square(start: int, stop: int) -> torch.Tensor:
+    r = torch.arange(start, stop)
+    return torch.cartesian_prod(r, r)
+
+
+# -- free-space carving ------------------------------------------------------------------------
+WALL = ((3.0, -3.0, 0.0), (3.2, 3.0, 2.6), 1)
+MOVER = ((1.5, -0.2, 0.0), (1.8, 0.2, 0.5), OTHER)
+
+
+def _carving_run(carve: bool) -> tuple[SemanticVoxelMap, int, int]:
+    k = intrinsics(64, 64, 90.0)
+    vmap = SemanticVoxelMap(num_classes=C, carve_free_space=carve)
+    with_object = render(SIDE_POSE, k, 64, 64, [WALL, MOVER])
+    without = render(SIDE_POSE, k, 64, 64, [WALL])
+    for _ in range(3):
+        vmap.update(with_object[0], k, SIDE_POSE, class_index=with_object[1])
+    ghost, wall = len(vmap.class_voxels(OTHER, threshold=0.1)), len(vmap.class_voxels(1))
+    for _ in range(4):
+        vmap.update(without[0], k, SIDE_POSE, class_index=without[1])
+    return vmap, ghost, wall
+
+
+class TestCarving:
+    def test_moved_object_leaves_a_ghost_without_carving(self):
+        vmap, ghost, _ = _carving_run(carve=False)
+        assert ghost > 30
+        assert len(vmap.class_voxels(OTHER, threshold=0.1)) > 0.8 * ghost
+
+    def test_carving_removes_the_ghost_and_keeps_the_walls(self):
+        vmap, ghost, wall = _carving_run(carve=True)
+        assert ghost > 30
+        assert len(vmap.class_voxels(OTHER, threshold=0.1)) == 0
+        assert len(vmap.class_voxels(1)) >= 0.95 * wall
+        cells = torch.tensor([[int((x + 8) / 0.25), 32] for x in (1.55, 1.75)])
+        assert not vmap.obstacles(cell_size=0.25)[cells[:, 0], cells[:, 1]].any()
+
+    def test_carving_prunes_storage(self):
+        carved, _, _ = _carving_run(carve=True)
+        kept, _, _ = _carving_run(carve=False)
+        assert carved.num_voxels < kept.num_voxels
+
+
+# -- memory ------------------------------------------------------------------------------------
+class TestMemory:
+    def test_empty_map_holds_nothing(self):
+        vmap = SemanticVoxelMap()
+        assert vmap.num_voxels == 0 and vmap.nbytes == 0
+
+    def test_memory_grows_with_observed_voxels_not_the_grid(self):
+        k = intrinsics()
+        depth, cls = render(SIDE_POSE, k, 64, 64, [(BOX_LO, BOX_HI, BOX), WALL], floor=False)
+        small = SemanticVoxelMap(num_classes=66)
+        big = SemanticVoxelMap(
+            num_classes=66, grid=VoxelGrid(lower=(-16.0, -16.0, -0.125), shape=(640, 640, 64))
+        )
+        for vmap in (small, big):
+            vmap.update(depth, k, SIDE_POSE, class_index=cls)
+        assert small.num_voxels == big.num_voxels > 500
+        assert small.nbytes == big.nbytes
+        per_voxel = 66 * 2 + 6 * 4 + 4 + 8  # float16 classes, float32 stats, int32 key, row
+        assert small.nbytes <= max(small.num_voxels, 1024) * per_voxel * 1.5
+        dense = small.grid.num_cells * 66 * 4
+        assert small.nbytes < 0.01 * dense
+
+    def test_more_voxels_more_bytes(self):
+        k = intrinsics()
+        vmap = SemanticVoxelMap(num_classes=66)
+        sizes = []
+        for yaw in np.linspace(0, 2 * math.pi, 12, endpoint=False):
+            pose = torch.tensor([0.0, 0.0, 1.0, yaw, math.radians(30)])
+            depth, cls = render(pose, k, 64, 64, [WALL])
+            vmap.update(depth, k, pose, class_index=cls)
+            sizes.append((vmap.num_voxels, vmap.nbytes))
+        voxels, nbytes = zip(*sizes, strict=True)
+        assert voxels[-1] > 4 * voxels[0] and nbytes[-1] > 2 * nbytes[0]
+        assert all(b <= max(v, 1024) * 180 * 1.5 for v, b in sizes)
+
+    def test_clear(self, top_map):
+        vmap = SemanticVoxelMap(num_classes=C)
+        one_voxel_frame(vmap, [1, 1, 1, 1])
+        vmap.clear()
+        assert vmap.num_voxels == 0 and vmap.nbytes == 0
+        one_voxel_frame(vmap, [2, 2, 2, 2])
+        assert vmap.num_voxels == 1 and vmap.probs[0, 2] == 0.5 and vmap.probs[0, 1] == 0
+
+
+# -- building blocks ---------------------------------------------------------------------------
+class TestSparseRows:
+    def test_insert_lookup_and_order(self):
+        store = SparseRows({"v": (1, torch.float32)}, key_dtype=torch.int32)
+        assert store.rows(torch.tensor([5, 9], dtype=torch.int32)).tolist() == [0, 1]
+        store["v"][:2, 0] = torch.tensor([50.0, 90.0])
+        rows = store.rows(torch.tensor([1, 5, 7, 12], dtype=torch.int32))
+        assert rows.tolist() == [2, 0, 3, 4]
+        assert store.keys.tolist() == [1, 5, 7, 9, 12] and store.size == 5
+        assert store["v"][store.order, 0].tolist() == [0.0, 50.0, 0.0, 90.0, 0.0]
+        rows, found = store.find(torch.tensor([9, 8, 13, 0], dtype=torch.int32))
+        assert found.tolist() == [True, False, False, False] and rows[0] == 1
+
+    def test_remove_compacts(self):
+        store = SparseRows({"v": (1, torch.float32)}, key_dtype=torch.int64)
+        store.rows(torch.arange(0, 10, 2))  # keys 0, 2, 4, 6, 8 in rows 0..4
+        store["v"][:5, 0] = torch.arange(5.0)
+        store.remove(torch.tensor([1, 3]))
+        assert store.keys.tolist() == [0, 4, 8] and store.size == 3
+        assert store["v"][store.order, 0].tolist() == [0.0, 2.0, 4.0]
+        assert store.rows(torch.tensor([2, 4])).tolist() == [3, 1]
+        assert store["v"][3, 0] == 0  # a reused row starts from zero
+
+    def test_growth_is_amortised(self):
+        store = SparseRows({"v": (1, torch.float32)}, key_dtype=torch.int64)
+        capacities = set()
+        for start in range(0, 5000, 100):
+            store.rows(torch.arange(start, start + 100))
+            capacities.add(store.capacity)
+        assert store.size == 5000 and len(capacities) <= 6
+
+    def test_cpu_and_generic_paths_agree(self):
+        g = torch.Generator().manual_seed(7)
+        values = torch.unique(torch.randint(0, 10_000, (500,), generator=g)).to(torch.int32)
+        new = torch.unique(torch.randint(0, 10_000, (60,), generator=g)).to(torch.int32)
+        new = new[~torch.isin(new, values)]
+        at = storage_module.searchsorted(values, new)
+        assert torch.equal(at, torch.searchsorted(values, new))
+        merged = storage_module.insert_sorted(values, at, new)
+        assert torch.equal(merged, storage_module._insert_sorted_torch(values, at, new))
+        assert torch.equal(merged, torch.sort(torch.cat([values, new])).values)
+
+    def test_keys_must_be_sorted(self):
+        store = SparseRows({"v": (1, torch.float32)}, key_dtype=torch.int64)
+        with pytest.raises(ValueError, match="sorted"):
+            store.rows(torch.tensor([3, 3]))
+
+
+class TestFrameGrouping:
+    def test_pairs_counts_and_colours(self):
+        keys = torch.tensor([4, 4, 4, 7, 9, 9], dtype=torch.int32)  # 9 = dropped
+        labels = PixelLabels(torch.tensor([1, 1, 2, 0, 1, 1]), torch.tensor([1.0, 0, 1, 1, 1, 1]))
+        colors = torch.arange(18, dtype=torch.uint8).view(6, 3)
+        frame = group_pixels(keys, sentinel=9, num_classes=3, labels=labels, colors=colors)
+        assert frame.keys.tolist() == [4, 7]
+        assert frame.pixel_counts.tolist() == [3.0, 1.0]
+        assert frame.color_sums.tolist() == [[9.0, 12.0, 15.0], [9.0, 10.0, 11.0]]
+        pairs = sorted(
+            zip(
+                frame.pair_voxel.tolist(),
+                frame.pair_cls.tolist(),
+                frame.pair_geo.tolist(),
+                strict=True,
+            )
+        )
+        assert pairs == [(0, 1, pytest.approx(1 / 3)), (0, 2, pytest.approx(1 / 3)), (1, 0, 1.0)]
+
+    def test_extra_entries_count_each_pixel_once(self):
+        probs = torch.tensor([[[0.0, 0.6, 0.4], [0.0, 0.0, 1.0]]])
+        labels = pixel_labels((1, 2), num_classes=3, threshold=0.3, class_probs=probs)
+        assert labels.extra_pixel.tolist() == [0] and labels.extra_cls.tolist() == [2]
+        colors = torch.tensor([[1.0, 0, 0], [0, 1.0, 0]])
+        frame = group_pixels(
+            torch.tensor([5, 5]), sentinel=9, num_classes=3, labels=labels, colors=colors
+        )
+        assert frame.pixel_counts.tolist() == [2.0]
+        assert frame.color_sums.tolist() == [[1.0, 1.0, 0.0]]
+        geo = dict(zip(frame.pair_cls.tolist(), frame.pair_geo.tolist(), strict=True))
+        assert geo == {1: pytest.approx(0.3), 2: pytest.approx(0.7)}
+
+    @pytest.mark.parametrize("seed", [0, 1, 2])
+    @pytest.mark.parametrize("with_pairs", [True, False])
+    def test_cpu_fast_path_equals_the_torch_reference(self, seed, with_pairs):
+        g = torch.Generator().manual_seed(seed)
+        runs = torch.randint(1, 9, (400,), generator=g)  # runs of equal keys, as in images
+        entries = torch.repeat_interleave(torch.randint(0, 330, (400,), generator=g), runs)
+        entries = entries.to(torch.int32)  # keys >= 300 play dropped pixels
+        weights = torch.rand(len(entries), generator=g) if seed else None
+        colors = torch.randint(0, 256, (len(entries), 3), generator=g, dtype=torch.uint8)
+        c = 3 if with_pairs else 1
+        fast = frame_module._frame_numpy(entries, weights, colors, 300, c, with_pairs)
+        groups = frame_module._groups_torch(entries, weights, colors)
+        reference = frame_module._voxels_of(groups, 300, c, with_pairs)
+        for name in ("keys", "pixel_counts", "pair_voxel", "pair_cls", "color_sums"):
+            assert torch.equal(getattr(fast, name), getattr(reference, name)), name
+        torch.testing.assert_close(fast.pair_geo, reference.pair_geo)
+
+    def test_cpu_fast_path_with_huge_voxels_and_float_colours(self):
+        entries = torch.tensor([3] * 9000 + [5] * 10, dtype=torch.int32)  # > 8224 pixels of 255
+        colors = torch.full((9010, 3), 255, dtype=torch.uint8)
+        fast = frame_module._frame_numpy(entries, None, colors, 9, 1, False)
+        assert fast.color_sums.tolist() == [[9000 * 255] * 3, [10 * 255] * 3]
+        floats = frame_module._frame_numpy(entries, None, colors.float() / 255, 9, 1, False)
+        torch.testing.assert_close(floats.color_sums, torch.tensor([[9000.0] * 3, [10.0] * 3]))
+
+
+# -- a simulator walkthrough -------------------------------------------------------------------
+def test_simulator_walkthrough_is_compact_and_puts_the_floor_at_zero():
+    sim = envs.RearrangeSim(width=64, height=64, privileged=True)
+    try:
+        obs = sim.reset(envs.make_task("bathroom", 0, 0))
+        vmap = SemanticVoxelMap()
+        for action in ["look_down", "rotate_left", "move_ahead", "rotate_left", "look_down"]:
+            semantic = torch.from_numpy(obs["privileged"]["semantic"])
+            vmap.update(
+                obs["depth"], obs["intrinsics"], obs["pose"], class_index=semantic, rgb=obs["rgb"]
+            )
+            obs, *_ = sim.step(action)
+    finally:
+        sim.close()
+    assert vmap.num_voxels > 1000
+    assert vmap.nbytes < 0.01 * vmap.grid.num_cells * 66 * 4
+    low = vmap.centers[:, 2] < 0.03
+    assert low.any() and vmap.centers[low, 2].abs().max() < 1e-6  # one floor layer, at z = 0
+    assert (vmap.colors >= 0).all() and (vmap.colors <= 1).all()
