@@ -17,7 +17,7 @@ Prints JSON lines ``{"bench": "env_throughput", "name", "value", "unit", ...}``:
   episodes;
 - ``serial2_steps_per_s`` / ``parallel2_steps_per_s``: the same loop on
   ``SerialEnv(2)`` / ``ParallelEnv(2)`` of that env, counting the steps of
-  both sub-envs; the ParallelEnv is :class:`envs.SleepingParallelEnv`, and
+  both sub-envs; the ParallelEnv is :class:`envs.FewCoreParallelEnv`, and
   ``parallel2_stock_steps_per_s`` is torchrl's own, whose parent spin-polls;
 - ``torchrl_overhead``: ``1 - torchrl_steps_per_s / core_steps_per_s``;
 - ``parallel2_speedup``: ``parallel2_steps_per_s / torchrl_steps_per_s`` (and
@@ -52,7 +52,7 @@ import torch
 from _cli import run_main  # benchmarks/ is the script's folder
 from torchrl.envs import ParallelEnv, SerialEnv
 
-from envs import ACTIONS, RearrangeEnv, RearrangeSim, SleepingParallelEnv, TaskKey
+from envs import ACTIONS, FewCoreParallelEnv, RearrangeEnv, RearrangeSim, TaskKey
 from envs.tasks import scene_seeds
 
 BENCH = "env_throughput"
@@ -60,7 +60,7 @@ EPISODES = 6  # distinct episodes per scene every variant cycles through
 WARMUP = 25  # untimed steps per scene and variant before the first round
 VARIANTS = ("core", "torchrl", "serial2", "parallel2", "parallel2_stock", "process2")
 PARALLEL_CLASSES = {
-    "parallel2": "envs.SleepingParallelEnv",
+    "parallel2": "envs.FewCoreParallelEnv",
     "parallel2_stock": "torchrl.envs.ParallelEnv",
 }
 
@@ -201,7 +201,7 @@ def _runners(keys: list[TaskKey], *, width: int, height: int, seed: int, rng) ->
         "core": core,
         "torchrl": _TorchRLRunner(make(), seed=seed),
         "serial2": _TorchRLRunner(SerialEnv(2, make), seed=seed),
-        "parallel2": _TorchRLRunner(SleepingParallelEnv(2, make), seed=seed),
+        "parallel2": _TorchRLRunner(FewCoreParallelEnv(2, make), seed=seed),
         "parallel2_stock": _TorchRLRunner(ParallelEnv(2, make), seed=seed),
         "process2": _ProcessPairRunner(keys, width=width, height=height, seed=seed),
     }

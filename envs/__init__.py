@@ -27,7 +27,7 @@ __all__ = [
     "RearrangeEnv",
     "RearrangeSim",
     "RoomRearrangeEnv",
-    "SleepingParallelEnv",
+    "FewCoreParallelEnv",
     "Task",
     "TaskKey",
     "TaskSchedule",
@@ -46,8 +46,8 @@ def __getattr__(name: str):
         from envs.torchrl_env import RearrangeEnv
 
         return RearrangeEnv
-    if name == "SleepingParallelEnv":
-        from envs.torchrl_parallel import SleepingParallelEnv
+    if name == "FewCoreParallelEnv":
+        from envs.torchrl_parallel import FewCoreParallelEnv
 
-        return SleepingParallelEnv
+        return FewCoreParallelEnv
     raise AttributeError(f"module 'envs' has no attribute {name!r}")

@@ -38,7 +38,13 @@ from envs.tasks import scene_seeds
 from mass_rl.mapping import SemanticVoxelMap
 from mass_rl.transforms import ground_truth_map_transform
 
-__all__ = ["FILE", "main", "oracle_coverage_walkthrough", "render_walkthrough_map", "start_frame"]
+__all__ = [
+    "FILE",
+    "main",
+    "oracle_coverage_walkthrough",
+    "render_oracle_walkthrough_map",
+    "start_frame",
+]
 
 FILE = "walkthrough_map.png"
 CELL = 0.05  # metres per top-down cell in the figure
@@ -62,7 +68,7 @@ def oracle_coverage_walkthrough(env, td: TensorDictBase, *, viewpoints: int = 8)
     """
     sim = env.sim if isinstance(env, RearrangeEnv) else env.base_env.sim
     budget, steps = sim.max_steps[0] - 1, 0
-    for cell in _viewpoints(sim, viewpoints):
+    for cell in _oracle_viewpoints(sim, viewpoints):
         goal = AgentPose(*cell, sim.agent.yaw_index, LOOK_DOWN)
         plan = plan_actions(sim.world.free, sim.agent, [goal]) or []
         for name in [*plan, "rotate_left", "rotate_left", "rotate_left"]:
@@ -74,7 +80,7 @@ def oracle_coverage_walkthrough(env, td: TensorDictBase, *, viewpoints: int = 8)
     return steps + 1
 
 
-def _viewpoints(sim, n: int) -> list[tuple[int, int]]:
+def _oracle_viewpoints(sim, n: int) -> list[tuple[int, int]]:
     start = np.array(sim.task.start_cell)
     cells = np.argwhere(sim.world.reachable(*start))
     chosen = [start]
@@ -90,7 +96,9 @@ def _step(env, td: TensorDictBase, name: str) -> TensorDictBase:
     return env.step_mdp(env.step(td))
 
 
-def render_walkthrough_map(key: TaskKey, out: Path, *, width: int = 224, height: int = 224) -> Path:
+def render_oracle_walkthrough_map(
+    key: TaskKey, out: Path, *, width: int = 224, height: int = 224
+) -> Path:
     """Run an oracle walkthrough of ``key``'s task and write the map-beside-plan PNG.
 
     Args:
@@ -111,13 +119,15 @@ def render_walkthrough_map(key: TaskKey, out: Path, *, width: int = 224, height:
         sim, vmap = env.base_env.sim, env.transform.voxel_map(0, 0)
         out.mkdir(parents=True, exist_ok=True)
         path = out / FILE
-        _figure(sim, vmap, title=f"{key.id}: oracle walkthrough, {steps} steps", path=path)
+        _ground_truth_figure(
+            sim, vmap, title=f"{key.id}: oracle walkthrough, {steps} steps", path=path
+        )
     finally:
         env.close()
     return path
 
 
-def _figure(sim, vmap: SemanticVoxelMap, *, title: str, path: Path) -> None:
+def _ground_truth_figure(sim, vmap: SemanticVoxelMap, *, title: str, path: Path) -> None:
     task = sim.task
     fig = Figure(figsize=(16, 7.5))
     FigureCanvasAgg(fig)
@@ -194,7 +204,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     room_type, seed = scene_seeds(args["split"])[args["scene"]]
     index = args["scene"] % (len(scene_seeds(args["split"])) // 4)
     key = TaskKey(args["split"], room_type, index, seed, args["episode"])
-    print(render_walkthrough_map(key, args["out"], width=args["width"], height=args["height"]))
+    print(
+        render_oracle_walkthrough_map(key, args["out"], width=args["width"], height=args["height"])
+    )
     return 0
 
 

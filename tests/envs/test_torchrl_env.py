@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import functools
 import math
+import os
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ from torchrl.envs import ParallelEnv, SerialEnv
 from torchrl.envs.utils import check_env_specs
 from torchrl.testing import rand_reset
 
-from envs import ACTIONS, RearrangeEnv, RearrangeSim, SleepingParallelEnv, TaskKey, make_task
+from envs import ACTIONS, FewCoreParallelEnv, RearrangeEnv, RearrangeSim, TaskKey, make_task
 from envs.metrics import METRIC_NAMES
 
 RES = 16
@@ -140,10 +141,10 @@ class TestEpisode:
         assert (rollouts[0] == rollouts[1]).all()
 
 
-BATCHED = [SerialEnv, ParallelEnv, SleepingParallelEnv]
+BATCHED = [SerialEnv, ParallelEnv, FewCoreParallelEnv]
 
 
-@pytest.fixture(scope="module", params=BATCHED, ids=["serial", "parallel", "sleeping"])
+@pytest.fixture(scope="module", params=BATCHED, ids=["serial", "parallel", "fewcore"])
 def batched(request):
     e = request.param(2, functools.partial(make_env, privileged=True))
     yield e
@@ -191,6 +192,20 @@ class TestBatched:
         assert not done[1].any()
         yaw = rollout["next", "pose"][1, :, 3]
         assert yaw[0].item() == pytest.approx(math.pi / 2)
+
+
+def test_fewcore_pins_each_worker_to_its_own_core_and_leaves_the_parent():
+    cores = sorted(os.sched_getaffinity(0))
+    env = FewCoreParallelEnv(2, functools.partial(make_env))
+    try:
+        env.reset()  # starts the workers
+        pinned = [os.sched_getaffinity(w.pid) for w in env._workers]
+        assert pinned == [{cores[0]}, {cores[1 % len(cores)]}]
+        assert all(os.sched_getscheduler(w.pid) == os.SCHED_BATCH for w in env._workers)
+        assert sorted(os.sched_getaffinity(0)) == cores
+        assert env.rollout(3).batch_size == (2, 3)
+    finally:
+        env.close()
 
 
 def _quarters(yaw: torch.Tensor) -> np.ndarray:

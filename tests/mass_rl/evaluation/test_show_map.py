@@ -14,7 +14,7 @@ from mass_rl.evaluation.show_map import (
     FILE,
     main,
     oracle_coverage_walkthrough,
-    render_walkthrough_map,
+    render_oracle_walkthrough_map,
     start_frame,
 )
 from mass_rl.transforms import ground_truth_map_transform
@@ -45,7 +45,7 @@ def test_walkthrough_map_lies_inside_the_room_and_finds_its_furniture():
 
 
 def test_render_writes_a_nonblank_png(tmp_path):
-    path = render_walkthrough_map(KEY, tmp_path / "out", width=32, height=32)
+    path = render_oracle_walkthrough_map(KEY, tmp_path / "out", width=32, height=32)
     assert path.name == FILE and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     image = mpimg.imread(path)
     assert image.shape[1] > 1000 and float(np.std(image[..., :3])) > 0.05
