@@ -24,7 +24,10 @@ Prints JSON lines ``{"bench": "env_throughput", "name", "value", "unit", ...}``:
   ``parallel2_stock_speedup`` for the stock ParallelEnv);
 - ``process2_steps_per_s`` / ``process2_speedup``: two simulators in two
   processes stepping at once without lockstep, against ``core_steps_per_s``:
-  the most any 2-worker batched env could reach on this machine.
+  how well the machine's two cores scale this work;
+- ``lockstep2_ceiling``: ``2 * mean / mean(max)`` of paired single-env step
+  times: the most a batched env that steps its workers in lockstep (as
+  ``ParallelEnv`` does) can reach even with zero overhead.
 
 Everything is measured in one process tree, interleaved per scene in each
 round (the order of the variants rotates every round), on one val scene per
@@ -85,6 +88,7 @@ class _CoreRunner:
         self.rng = rng
         self.resets = 0
         self.poses: list = []
+        self.step_seconds: list[float] = []  # of every step, for the lockstep ceiling
         self._reset()
 
     def _reset(self) -> None:
@@ -95,16 +99,16 @@ class _CoreRunner:
         """Step ``steps`` random actions; the seconds taken and the steps (poses kept)."""
         sim, rng, n = self.sim, self.rng, len(ACTIONS)
         actions = rng.integers(n, size=steps)
-        poses = []
-        start = time.perf_counter()
+        poses, ticks = [], [time.perf_counter()]
         for action in actions:
             _, _, done, _ = sim.step(int(action))
             poses.append(sim.agent)
             if done:
                 self._reset()
-        seconds = time.perf_counter() - start
+            ticks.append(time.perf_counter())
         self.poses = poses
-        return seconds, steps
+        self.step_seconds += np.diff(ticks).tolist()
+        return ticks[-1] - ticks[0], steps
 
     def render_chunk(self) -> tuple[float, int]:
         """Bare ``getCameraImage`` calls at the last chunk's poses (World.render's arguments)."""
@@ -240,6 +244,7 @@ def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
             k = r % len(VARIANTS)
             for variant, rate in _round(per_scene, VARIANTS[k:] + VARIANTS[:k], steps).items():
                 rates[variant].append(rate)
+        ceiling = _lockstep2_ceiling([runners["core"].step_seconds for runners in per_scene])
     finally:
         resets = sum(runners["core"].resets for runners in per_scene)
         for runners in per_scene:
@@ -256,7 +261,7 @@ def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
         "quick": quick,
         "seed": seed,
     }
-    return _records(rates, resets=resets, common=common)
+    return [*_records(rates, resets=resets, common=common), _ceiling_record(ceiling, common)]
 
 
 def _round(per_scene: list[dict], order: tuple[str, ...], steps: int) -> dict[str, float]:
@@ -275,6 +280,33 @@ def _round(per_scene: list[dict], order: tuple[str, ...], steps: int) -> dict[st
                 seconds["render"] += s
                 counts["render"] += n
     return {variant: counts[variant] / seconds[variant] for variant in seconds}
+
+
+def _lockstep2_ceiling(step_seconds: list[list[float]]) -> float:
+    """The speed-up two workers stepping in lockstep could reach, from single-env step times.
+
+    In lockstep a batched step lasts as long as its slower worker, so pairing
+    two independent stretches ``a``, ``b`` of step times gives
+    ``2 * mean(a, b) / mean(max(a, b))`` (2.0 if every step took the same time).
+    """
+    singles = maxima = 0.0
+    for seconds in step_seconds:
+        half = len(seconds) // 2
+        a, b = np.array(seconds[:half]), np.array(seconds[half : 2 * half])
+        singles += a.sum() + b.sum()
+        maxima += np.maximum(a, b).sum()
+    return float(singles / maxima)
+
+
+def _ceiling_record(ceiling: float, common: dict) -> dict:
+    return {
+        "bench": BENCH,
+        "name": "lockstep2_ceiling",
+        "value": round(ceiling, 4),
+        "unit": "ratio",
+        "note": "the most parallel2_speedup can reach given the spread of step times",
+        **common,
+    }
 
 
 def _records(rates: dict[str, list[float]], *, resets: int, common: dict) -> list[dict]:

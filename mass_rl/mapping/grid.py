@@ -142,10 +142,32 @@ class VoxelGrid:
             >>> VoxelGrid().world_to_index(torch.tensor([-8.0, 7.99, 0.03])).tolist()
             [0, 319, 3]
         """
+        return self.cell_coordinates(points, dim=dim).to(dtype)
+
+    def cell_coordinates(
+        self, points: torch.Tensor, *, dim: int = -1, out: torch.Tensor | None = None
+    ) -> torch.Tensor:
+        """:meth:`world_to_index` before the cast: integer-valued floats, ``points``' dtype.
+
+        Every voxel lookup goes through this one formula, so that all of them
+        (the map's fused key path included) agree to the bit.
+
+        Args:
+            points: float tensor whose axis ``dim`` holds ``(x, y, z)``.
+            dim: the coordinate axis.
+            out: write the result here (may be ``points`` itself).
+
+        Returns:
+            ``floor(points / voxel_size - lower / voxel_size)``, same shape as ``points``.
+
+        Examples:
+            >>> VoxelGrid().cell_coordinates(torch.tensor([-8.0, 7.99, 0.03])).tolist()
+            [0.0, 319.0, 3.0]
+        """
         scale = 1.0 / self.voxel_size
         offset = self._axis([-v * scale for v in self.lower], points, dim)
         # One fused multiply-add pass (this runs on every pixel of every frame).
-        return torch.add(offset, points, alpha=scale).floor_().to(dtype)
+        return torch.add(offset, points, alpha=scale, out=out).floor_()
 
     def index_to_world(self, index: torch.Tensor, *, dim: int = -1) -> torch.Tensor:
         """World coordinates of voxel centres.

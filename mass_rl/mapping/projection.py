@@ -201,6 +201,20 @@ def _valid_depth(depth: torch.Tensor, max_range: float) -> torch.Tensor:
     return valid if math.isfinite(max_range) else valid & torch.isfinite(depth)
 
 
+def _clean_depth(flat: torch.Tensor, max_range: float) -> tuple[torch.Tensor, torch.Tensor]:
+    """The mask of usable depth, and the depth with the other pixels set to 0."""
+    if flat.device.type != "cpu":
+        valid = _valid_depth(flat, max_range)
+        return valid, torch.where(valid, flat, 0.0)
+    # The same tests in numpy (zero-copy): torch's CPU comparisons and selects are 3-9x
+    # slower on a frame's pixels. A Python float compares as float32 in both.
+    depth = flat.numpy()
+    valid = (depth > 0) & (depth <= max_range)
+    if not math.isfinite(max_range):
+        valid &= np.isfinite(depth)
+    return torch.from_numpy(valid), torch.from_numpy(np.where(valid, depth, np.float32(0)))
+
+
 def _check_max_range(max_range: float) -> float:
     if not float(max_range) > 0:
         raise ValueError(f"max_range must be a positive number of metres, got {max_range!r}")
@@ -246,9 +260,7 @@ def _world_points(
     depth: torch.Tensor, k: torch.Tensor, pose: torch.Tensor, max_range: float
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """:func:`world_points` on inputs already checked (the per-frame hot path)."""
-    flat = depth.reshape(-1)
-    valid = _valid_depth(flat, max_range)
-    clean = torch.where(valid, flat, 0.0)
+    valid, clean = _clean_depth(depth.reshape(-1), max_range)
     rays = _checked_rays(k, *depth.shape)
     # (R @ rays) * depth + t: one 3x3 matmul, then broadcasts, all in (3, HW) layout.
     points = (_rotation(pose) @ rays).mul_(clean).add_(pose[:3, None])

@@ -60,6 +60,32 @@ RGB, OCCUPANCY, COUNT, AGE = slice(0, 3), 3, 4, 5  # columns of the stats buffer
 RESCALE_BITS = {torch.float16: 14, torch.float32: 60}
 
 
+def _float_ravel(
+    grid: VoxelGrid, device: torch.device
+) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    """``(1, 3)`` ravel weights and ``(3, 1)`` last indices, as float32 for the key path.
+
+    None, None when a key (the sentinel included) would not be exact in float32.
+    """
+    if grid.num_cells > 2**24:
+        return None, None
+    _, ny, nz = grid.shape
+    ravel = torch.tensor([[ny * nz, nz, 1.0]], device=device)
+    last = torch.tensor([[n - 1.0] for n in grid.shape], device=device)
+    return ravel, last
+
+
+def _keys_or_sentinel(
+    keys: torch.Tensor, valid: torch.Tensor, margin: torch.Tensor, sentinel: int
+) -> torch.Tensor:
+    """``keys`` where ``valid`` and ``margin >= 0``, else ``sentinel`` (float32 in and out)."""
+    if keys.device.type != "cpu":
+        return torch.where(valid & (margin >= 0), keys, float(sentinel))
+    # numpy (zero-copy): torch's CPU comparisons and selects are 3-9x slower on this size.
+    kept = valid.numpy() & (margin.numpy() >= 0)
+    return torch.from_numpy(np.where(kept, keys.numpy(), np.float32(sentinel)))
+
+
 class SemanticVoxelMap:
     """Sparse voxel map of class probabilities, colour, occupancy and observation counts.
 
@@ -147,6 +173,7 @@ class SemanticVoxelMap:
         powers = self.epsilon ** torch.arange(self._max_age + 1, dtype=torch.float64)
         self._scales = powers.to(torch.float32).to(self.device)
         self._sentinel = self.grid.num_cells  # key of dropped pixels: above every real key
+        self._ravel, self._last = _float_ravel(self.grid, self.device)
         self._store = SparseRows(
             {"values": (num_classes, dtype), "stats": (6, torch.float32)},
             key_dtype=self.grid.key_dtype,
@@ -320,9 +347,17 @@ class SemanticVoxelMap:
         """Each pixel's voxel key; dropped pixels get the sentinel (sorted last)."""
         grid = self.grid
         points, valid = _world_points(depth, intrinsics, pose, self.max_range)
-        index = grid.world_to_index(points, dim=0, dtype=grid.key_dtype)
-        valid &= grid.contains_index(index, dim=0)
-        return torch.where(valid, grid.ravel(index, dim=0), self._sentinel)
+        if self._ravel is None:  # keys beyond float32's exact integers: integer arithmetic
+            index = grid.world_to_index(points, dim=0, dtype=grid.key_dtype)
+            valid &= grid.contains_index(index, dim=0)
+            return torch.where(valid, grid.ravel(index, dim=0), self._sentinel)
+        # The same voxel coordinates, kept as exact floats: no cast of all three axes, and
+        # one tiny matmul ravels them (every product and sum is an integer below 2**24).
+        cell = grid.cell_coordinates(points, dim=0, out=points)
+        keys = torch.matmul(self._ravel, cell).squeeze(0)
+        # c * (last - c) >= 0 on every axis iff 0 <= c <= last: one product for both bounds.
+        margin = torch.sub(self._last, cell).mul_(cell).amin(0)
+        return _keys_or_sentinel(keys, valid, margin, self._sentinel).to(grid.key_dtype)
 
     def _fuse(
         self, rows: torch.Tensor, frame: FrameVoxels, colors: tuple[torch.Tensor, float] | None

@@ -299,6 +299,19 @@ class TestScenes:
         expected = torch.unique(vmap.grid.ravel(vmap.grid.world_to_index(points)))
         assert torch.equal(vmap.keys, expected)
 
+    @pytest.mark.parametrize("shape", [(320, 320, 64), (512, 512, 128)])
+    def test_float_and_integer_key_paths_match_backprojection(self, shape):
+        # 320 x 320 x 64 keys are exact in float32 (fused path); 2**25 cells are not.
+        grid = VoxelGrid(shape=shape)
+        k = intrinsics(48, 32, 75.0)
+        depth, cls = render(SIDE_POSE, k, 32, 48, [(BOX_LO, BOX_HI, BOX)])
+        vmap = SemanticVoxelMap(grid=grid, num_classes=C)
+        assert (vmap._ravel is None) == (grid.num_cells > 2**24)
+        vmap.update(depth, k, SIDE_POSE, class_index=cls)
+        points = backproject_depth(depth, k, SIDE_POSE, grid=grid).points
+        expected = torch.unique(grid.ravel(grid.world_to_index(points)))
+        assert torch.equal(vmap.keys, expected)
+
     @pytest.mark.parametrize(
         ("dtype", "eps", "tol", "rescales"),
         [
