@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 
 PACKAGE = Path(__file__).resolve().parents[2] / "mass_rl"
-ALLOWED = ("oracle", "ground_truth")
+ALLOWED = ("oracle", "groundtruth")  # matched in names lower-cased, without underscores
 SOURCES = sorted(PACKAGE.rglob("*.py"))
 
 
@@ -25,13 +25,19 @@ def privileged_uses(tree: ast.AST) -> list[tuple[int, str]]:
         if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
             scopes = (*scopes, node.name)
         what = _privileged(node)
-        if what and not any(word in scope for scope in scopes for word in ALLOWED):
+        if what and not any(_allowed(scope) for scope in scopes):
             found.append((node.lineno, what))
         for child in ast.iter_child_nodes(node):
             visit(child, scopes)
 
     visit(tree, ())
     return found
+
+
+def _allowed(name: str) -> bool:
+    """``oracle_goal``, ``ground_truth_map`` and ``GroundTruthSegmenter`` all qualify."""
+    flat = name.lower().replace("_", "")
+    return any(word in flat for word in ALLOWED)
 
 
 def _privileged(node: ast.AST) -> str | None:
@@ -60,6 +66,8 @@ def test_the_checker_catches_a_leak():
     assert privileged_uses(_code_only(leaky)) == [(2, "the 'privileged' key")]
     fine = "def oracle_goal(env):\n    return env.sim.world\n"
     assert privileged_uses(_code_only(fine)) == []
+    named = "class GroundTruthThing:\n    key = 'privileged'\n"
+    assert privileged_uses(_code_only(named)) == []
 
 
 @pytest.mark.parametrize("path", SOURCES, ids=[str(p.relative_to(PACKAGE)) for p in SOURCES])
