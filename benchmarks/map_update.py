@@ -14,7 +14,9 @@ Prints JSON lines ``{"bench": "map_update", "name", "value", "unit", ...}``:
 - ``map_bytes``: :attr:`SemanticVoxelMap.nbytes` after the whole walkthrough,
   spare buffer capacity included; ``dense_map_bytes``: the dense grid's bytes;
   ``map_bytes_fraction``: their ratio;
-- ``carve_ms_per_frame``: the update with ``carve_free_space=True``.
+- ``carve_ms_per_frame``: the update with ``carve_free_space=True``;
+- ``top_down_ms``: one 0.25 m top-down query of the final map (the map
+  Transform makes one per step).
 
 The walkthrough drives ``envs.RearrangeSim(width=224, height=224,
 privileged=True)`` on the first val task with seeded random navigation
@@ -189,6 +191,15 @@ def _max_abs_diff(vmap: SemanticVoxelMap, dense: DenseMap) -> tuple[float, float
     return diff, abs(elsewhere)
 
 
+def _top_down_ms(vmap: SemanticVoxelMap, repeats: int = 20) -> float:
+    """Milliseconds of one 0.25 m top-down query of the full walkthrough map (what the
+    map Transform writes every step)."""
+    start = time.perf_counter()
+    for _ in range(repeats):
+        vmap.top_down(cell_size=0.25)
+    return (time.perf_counter() - start) / repeats * 1e3
+
+
 def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
     """Render the walkthrough, time both maps on it, and return the JSON records.
 
@@ -221,6 +232,7 @@ def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
     for _ in range(rounds):
         carving = SemanticVoxelMap(num_classes=len(CLASSES), carve_free_space=True)
         carve_ms.append(_seconds(_update_ours, carving, frames) / len(frames) * 1e3)
+    query_ms = _top_down_ms(vmap)
     ours, reference = statistics.median(ours_ms), statistics.median(dense_ms)
     common = {
         "resolution": f"{width}x{height}",
@@ -263,6 +275,7 @@ def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
         record("map_bytes", vmap.nbytes, "bytes", num_voxels=vmap.num_voxels, dtype="float16"),
         record("dense_map_bytes", dense.nbytes, "bytes", shape=[*dense.grid.shape, len(CLASSES)]),
         record("map_bytes_fraction", round(vmap.nbytes / dense.nbytes, 6), "ratio"),
+        record("top_down_ms", round(query_ms, 3), "ms", cell_size=0.25),
         record(
             "carve_ms_per_frame",
             round(statistics.median(carve_ms), 3),
