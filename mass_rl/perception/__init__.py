@@ -2,6 +2,7 @@
 the ground-truth images a learned segmenter trains on."""
 
 from mass_rl.perception.images import GroundTruthImages, ImageSetConfig, collect_ground_truth_images
+from mass_rl.perception.model import SegmentationNet
 from mass_rl.perception.segmenters import GroundTruthSegmenter, Segmentation, Segmenter
 from mass_rl.perception.transform import SegmentationTransform
 
@@ -10,6 +11,7 @@ __all__ = [
     "GroundTruthSegmenter",
     "ImageSetConfig",
     "Segmentation",
+    "SegmentationNet",
     "SegmentationTransform",
     "Segmenter",
     "collect_ground_truth_images",
