@@ -215,6 +215,13 @@ class GroundTruthImages(Dataset):
             raise FileNotFoundError(f"{folder} misses {len(missing)} shards, e.g. {missing[0]}")
         self._cached: tuple[int, dict[str, np.ndarray]] | None = None
 
+    def shard(self, index: int) -> dict[str, np.ndarray]:
+        """The arrays of shard ``index`` (``rgb``, ``depth``, ``label``); the last one is cached."""
+        if self._cached is None or self._cached[0] != index:
+            with np.load(self.paths[index]) as data:
+                self._cached = (index, {key: data[key] for key in data.files})
+        return self._cached[1]
+
     def __len__(self) -> int:
         return self.config.images
 
@@ -222,10 +229,7 @@ class GroundTruthImages(Dataset):
         if not 0 <= index < len(self):
             raise IndexError(f"index {index} is outside the {len(self)} images")
         shard, row = divmod(index, self.config.shard_size)
-        if self._cached is None or self._cached[0] != shard:
-            with np.load(self.paths[shard]) as data:
-                self._cached = (shard, {key: data[key] for key in data.files})
-        arrays = self._cached[1]
+        arrays = self.shard(shard)
         return (
             torch.from_numpy(arrays["rgb"][row]),
             torch.from_numpy(arrays["depth"][row].astype(np.float32)),

@@ -1,0 +1,20 @@
+# Training config (train.py). Override on the command line, e.g.
+#   python train.py algo=segmentation algo.epochs=2 output_dir=outputs/train/seg_quick
+defaults:
+  - algo: segmentation
+  - _self_
+
+seed: 0
+# Every simulator render a training command consumes counts against this (DESIGN.md).
+budget:
+  sim_steps: 100000
+# Checkpoints, metrics, images and logs go here; rerunning with the same dir resumes.
+output_dir: outputs/train/${algo.name}
+logger:
+  backend: csv  # csv | tensorboard | "" (none)
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/hydra/${now:%Y-%m-%d}/${now:%H-%M-%S}

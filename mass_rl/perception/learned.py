@@ -1,0 +1,106 @@
+"""The learned segmenter: a :class:`SegmentationNet` checkpoint behind the Segmenter interface."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from envs.classes import CLASSES
+from mass_rl.perception.model import SegmentationNet
+from mass_rl.perception.segmenters import Segmentation, Segmenter
+
+__all__ = ["CheckpointError", "LearnedSegmenter", "load_checkpoint", "save_checkpoint"]
+
+FORMAT = "mass-rl-segmentation-v1"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint that is corrupt, of another format, or for another class table."""
+
+
+def save_checkpoint(path: Path | str, net: SegmentationNet, **extra: Any) -> None:
+    """Save ``net`` with what loading must check: format, class table, architecture.
+
+    Args:
+        path: the file to write.
+        net: the model.
+        **extra: keyword-only; more plain-data fields (epoch, metrics, config).
+    """
+    torch.save(
+        {
+            "format": FORMAT,
+            "classes": list(CLASSES[: net.num_classes]),
+            "widths": list(net.widths),
+            "state_dict": net.state_dict(),
+            **extra,
+        },
+        path,
+    )
+
+
+def load_checkpoint(path: Path | str) -> tuple[SegmentationNet, dict[str, Any]]:
+    """Load a checkpoint saved by :func:`save_checkpoint` (``weights_only=True``).
+
+    Returns:
+        The model (in eval mode) and the checkpoint's other fields.
+
+    Raises:
+        FileNotFoundError: when ``path`` does not exist.
+        CheckpointError: for a corrupt file, another format, or a class table
+            other than ``envs.CLASSES``.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"no segmentation checkpoint at {path}")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # torch raises several types for a damaged file
+        raise CheckpointError(f"{path} is not a readable checkpoint: {error}") from error
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        raise CheckpointError(f"{path} is not a {FORMAT} checkpoint")
+    if data["classes"] != list(CLASSES):
+        raise CheckpointError(
+            f"{path} was trained for another class table ({len(data['classes'])} classes); "
+            f"this code has {len(CLASSES)} (envs.CLASSES): retrain with train.py algo=segmentation"
+        )
+    net = SegmentationNet(num_classes=len(CLASSES), widths=data["widths"])
+    net.load_state_dict(data["state_dict"])
+    extra = {k: v for k, v in data.items() if k not in ("state_dict", "format")}
+    return net.eval(), extra
+
+
+class LearnedSegmenter(Segmenter):
+    """Per-pixel classes from a trained :class:`SegmentationNet`: argmax and its softmax.
+
+    Args:
+        checkpoint: keyword-only; a file written by ``train.py algo=segmentation``.
+        rgb_key: keyword-only; the RGB entry it reads.
+        depth_key: keyword-only; the depth entry it reads.
+
+    Examples:
+        >>> segmenter = LearnedSegmenter(checkpoint="checkpoints/segmenter.pt")  # doctest: +SKIP
+        >>> segmenter(rgb, depth).class_index.shape  # doctest: +SKIP
+        torch.Size([224, 224])
+    """
+
+    def __init__(self, *, checkpoint: Path | str, rgb_key: str = "rgb", depth_key: str = "depth"):
+        self.net, self.info = load_checkpoint(checkpoint)
+        self.in_keys = (rgb_key, depth_key)
+
+    @torch.inference_mode()
+    def __call__(self, rgb: torch.Tensor, depth: torch.Tensor) -> Segmentation:
+        if rgb.shape[-1] != 3 or rgb.shape[:-1] != depth.shape:
+            raise ValueError(
+                f"rgb must be (..., H, W, 3) and depth (..., H, W); got {tuple(rgb.shape)} "
+                f"and {tuple(depth.shape)}"
+            )
+        batch = rgb.shape[:-3]
+        logits = self.net(
+            self.net.prepare(rgb.reshape(-1, *rgb.shape[-3:]), depth.reshape(-1, *depth.shape[-2:]))
+        )
+        confidence, index = logits.softmax(1).max(1)
+        return Segmentation(
+            index.reshape(*batch, *index.shape[-2:]), confidence.reshape(*batch, *index.shape[-2:])
+        )

@@ -1,0 +1,108 @@
+"""Checkpoints (safe loading, clear errors), LearnedSegmenter, metrics and a tiny training run."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+import torch
+
+from envs import CLASSES
+from mass_rl.budget import SimStepBudget
+from mass_rl.perception import training
+from mass_rl.perception.learned import (
+    CheckpointError,
+    LearnedSegmenter,
+    load_checkpoint,
+    save_checkpoint,
+)
+from mass_rl.perception.metrics import ConfusionMatrix, threshold_sweep
+from mass_rl.perception.model import SegmentationNet
+from mass_rl.perception.training import train_segmentation
+
+TINY = {
+    "seed": 0,
+    "train_images": {"images": 10, "width": 24, "height": 24, "shard_size": 4, "views_per_task": 4},
+    "val_images": {"images": 4, "width": 24, "height": 24, "shard_size": 4, "views_per_task": 4},
+    "widths": [4, 4, 4, 4],
+    "epochs": 2,
+    "batch_size": 3,  # 3 batches per 4-image shard: shards and batches do not line up
+    "lr": 1e-2,
+    "weight_decay": 0.0,
+}
+
+
+def test_checkpoint_round_trip_and_segmenter(tmp_path):
+    net = SegmentationNet(widths=(4, 4, 4, 4))
+    save_checkpoint(tmp_path / "s.pt", net, epoch=3)
+    loaded, extra = load_checkpoint(tmp_path / "s.pt")
+    assert extra["epoch"] == 3 and not loaded.training
+    for a, b in zip(net.state_dict().values(), loaded.state_dict().values(), strict=True):
+        assert torch.equal(a, b)
+    seg = LearnedSegmenter(checkpoint=tmp_path / "s.pt")
+    out = seg(torch.zeros(2, 16, 20, 3, dtype=torch.uint8), torch.ones(2, 16, 20))
+    assert out.class_index.shape == (2, 16, 20) and out.class_index.max() < len(CLASSES)
+    assert torch.all((out.confidence > 0) & (out.confidence <= 1))
+    with pytest.raises(ValueError, match="rgb must be"):
+        seg(torch.zeros(16, 20, 3, dtype=torch.uint8), torch.ones(16, 21))
+
+
+def test_bad_checkpoints_give_clear_errors(tmp_path):
+    with pytest.raises(FileNotFoundError):
+        load_checkpoint(tmp_path / "missing.pt")
+    (tmp_path / "junk.pt").write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointError, match="not a readable"):
+        load_checkpoint(tmp_path / "junk.pt")
+    torch.save({"format": "other"}, tmp_path / "other.pt")
+    with pytest.raises(CheckpointError, match="not a mass-rl"):
+        load_checkpoint(tmp_path / "other.pt")
+    save_checkpoint(tmp_path / "small.pt", SegmentationNet(num_classes=5, widths=(4, 4, 4, 4)))
+    with pytest.raises(CheckpointError, match="another class table"):
+        load_checkpoint(tmp_path / "small.pt")
+
+
+def test_confusion_matrix_and_sweep_by_hand():
+    cm = ConfusionMatrix(num_classes=3)
+    cm.add(torch.tensor([0, 0, 1, 2]), torch.tensor([0, 1, 1, 1]))
+    iou = cm.iou()
+    assert iou[0].item() == pytest.approx(0.5) and iou[1].item() == pytest.approx(1 / 3)
+    assert iou[2].item() == 0.0 and cm.summary()["pixel_accuracy"] == 0.5
+    sweep = threshold_sweep(
+        torch.tensor([0, 1, 1, 2]), torch.tensor([0, 1, 2, 2]), torch.tensor([0.95, 0.6, 0.9, 0.4])
+    )
+    at_09 = next(s for s in sweep if s["threshold"] == 0.9)
+    assert at_09["kept"] == 0.5 and at_09["precision"] == 0.5 and at_09["recall"] == 0.25
+
+
+def test_tiny_training_run_writes_everything_and_resumes(tmp_path):
+    budget = SimStepBudget(100)
+    metrics = train_segmentation(TINY, tmp_path, budget=budget, progress=False)
+    assert budget.used == 14 and metrics["sim_steps"] == 14
+    for name in ("segmenter.pt", "last.pt", "metrics.json", "MODEL_CARD.md"):
+        assert (tmp_path / name).is_file()
+    assert 0 <= metrics["miou_all"] <= 1 and len(metrics["threshold_sweep"]) == 6
+    assert json.loads((tmp_path / "metrics.json").read_text())["epochs"] == 2
+    assert "train.py algo=segmentation" in (tmp_path / "MODEL_CARD.md").read_text()
+    again = train_segmentation(TINY, tmp_path, budget=SimStepBudget(100), progress=False)
+    assert again["miou_all"] == metrics["miou_all"], "a finished run resumes to the same model"
+
+
+def test_a_crash_mid_training_resumes_to_the_uninterrupted_model(tmp_path, monkeypatch):
+    full = train_segmentation(TINY, tmp_path / "full", budget=SimStepBudget(100), progress=False)
+    real_epoch = training._train_epoch
+
+    def crash_in_second_epoch(*args, **kwargs):
+        if args[5] == 1:  # the epoch index
+            raise KeyboardInterrupt
+        return real_epoch(*args, **kwargs)
+
+    monkeypatch.setattr(training, "_train_epoch", crash_in_second_epoch)
+    with pytest.raises(KeyboardInterrupt):
+        train_segmentation(TINY, tmp_path / "cut", budget=SimStepBudget(100), progress=False)
+    monkeypatch.setattr(training, "_train_epoch", real_epoch)
+    resumed = train_segmentation(TINY, tmp_path / "cut", budget=SimStepBudget(100), progress=False)
+    a, _ = load_checkpoint(tmp_path / "full" / "segmenter.pt")
+    b, _ = load_checkpoint(tmp_path / "cut" / "segmenter.pt")
+    for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True):
+        torch.testing.assert_close(x, y)
+    assert resumed["miou_all"] == pytest.approx(full["miou_all"])
