@@ -8,4 +8,6 @@ epochs: 4
 batch_size: 32
 lr: 3.0e-3
 weight_decay: 1.0e-4
+# none | inverse_sqrt_frequency (rare classes weigh more in the cross-entropy)
+class_weighting: none
 threads: 2

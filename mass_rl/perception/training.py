@@ -64,9 +64,12 @@ def train_segmentation(
         optimizer, max_lr=cfg["lr"], total_steps=epochs * steps_per_epoch
     )
     start = _resume(out / "last.pt", net, optimizer, scheduler)
+    weights = _class_weights(data, cfg.get("class_weighting", "none"), net.num_classes)
     began = time.perf_counter()
     for epoch in range(start, epochs):
-        loss = _train_epoch(net, optimizer, scheduler, data, cfg, epoch, progress=progress)
+        loss = _train_epoch(
+            net, optimizer, scheduler, data, cfg, epoch, weights=weights, progress=progress
+        )
         if logger is not None:
             logger.log_scalar("segmentation/train_loss", loss, step=epoch + 1)
         save_checkpoint(
@@ -104,7 +107,32 @@ def _resume(path: Path, net: SegmentationNet, optimizer, scheduler) -> int:
     return int(extra["epoch"])
 
 
-def _train_epoch(net, optimizer, scheduler, data: GroundTruthImages, cfg, epoch: int, *, progress):
+CLASS_WEIGHTINGS = ("none", "inverse_sqrt_frequency")
+
+
+def _class_weights(data: GroundTruthImages, mode: str, num_classes: int) -> torch.Tensor | None:
+    """Cross-entropy class weights: none, or 1/sqrt(pixel frequency) over the train images.
+
+    Structure and large furniture cover most pixels; without weights the
+    small pickupable classes barely move the loss.
+    """
+    if mode not in CLASS_WEIGHTINGS:
+        raise ValueError(f"unknown class_weighting {mode!r}; valid: {', '.join(CLASS_WEIGHTINGS)}")
+    if mode == "none":
+        return None
+    counts = np.zeros(num_classes, np.int64)
+    for k in range(len(data.paths)):
+        counts += np.bincount(data.shard(k)["label"].ravel(), minlength=num_classes)
+    present = counts > 0
+    weights = np.ones(num_classes)
+    weights[present] = 1.0 / np.sqrt(counts[present] / counts.sum())
+    weights[present] /= weights[present].mean()
+    return torch.tensor(weights, dtype=torch.float32)
+
+
+def _train_epoch(
+    net, optimizer, scheduler, data: GroundTruthImages, cfg, epoch: int, *, weights, progress
+):
     """One pass, shard by shard (each shard is loaded once), shuffled from ``(seed, epoch)``."""
     net.train()
     rng = np.random.default_rng([int(cfg["seed"]), epoch])
@@ -118,7 +146,7 @@ def _train_epoch(net, optimizer, scheduler, data: GroundTruthImages, cfg, epoch:
             rgb = torch.from_numpy(arrays["rgb"][rows])
             depth = torch.from_numpy(arrays["depth"][rows].astype(np.float32))
             label = torch.from_numpy(arrays["label"][rows].astype(np.int64))
-            loss = F.cross_entropy(net(net.prepare(rgb, depth)), label)
+            loss = F.cross_entropy(net(net.prepare(rgb, depth)), label, weight=weights)
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
             optimizer.step()

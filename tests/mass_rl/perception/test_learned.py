@@ -10,6 +10,7 @@ import torch
 from envs import CLASSES
 from mass_rl.budget import SimStepBudget
 from mass_rl.perception import training
+from mass_rl.perception.images import GroundTruthImages, ImageSetConfig, collect_ground_truth_images
 from mass_rl.perception.learned import (
     CheckpointError,
     LearnedSegmenter,
@@ -106,3 +107,20 @@ def test_a_crash_mid_training_resumes_to_the_uninterrupted_model(tmp_path, monke
     for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True):
         torch.testing.assert_close(x, y)
     assert resumed["miou_all"] == pytest.approx(full["miou_all"])
+
+
+def test_class_weights_favour_rare_classes(tmp_path):
+
+    config = ImageSetConfig(**TINY["train_images"])
+    collect_ground_truth_images(tmp_path, config, progress=False)
+    data = GroundTruthImages(tmp_path)
+    assert training._class_weights(data, "none", len(CLASSES)) is None
+    weights = training._class_weights(data, "inverse_sqrt_frequency", len(CLASSES))
+    labels = torch.cat(
+        [torch.from_numpy(data.shard(k)["label"]).flatten().long() for k in range(3)]
+    )
+    counts = torch.bincount(labels, minlength=len(CLASSES))
+    common, rare = int(counts.argmax()), int(torch.where(counts > 0, counts, 10**9).argmin())
+    assert weights[rare] > weights[common]
+    with pytest.raises(ValueError, match="class_weighting"):
+        training._class_weights(data, "focal", len(CLASSES))
