@@ -261,7 +261,7 @@ def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
         "quick": quick,
         "seed": seed,
     }
-    return [*_records(rates, resets=resets, common=common), _ceiling_record(ceiling, common)]
+    return _records(rates, ceiling=ceiling, resets=resets, common=common)
 
 
 def _round(per_scene: list[dict], order: tuple[str, ...], steps: int) -> dict[str, float]:
@@ -298,18 +298,9 @@ def _lockstep2_ceiling(step_seconds: list[list[float]]) -> float:
     return float(singles / maxima)
 
 
-def _ceiling_record(ceiling: float, common: dict) -> dict:
-    return {
-        "bench": BENCH,
-        "name": "lockstep2_ceiling",
-        "value": round(ceiling, 4),
-        "unit": "ratio",
-        "note": "the most parallel2_speedup can reach given the spread of step times",
-        **common,
-    }
-
-
-def _records(rates: dict[str, list[float]], *, resets: int, common: dict) -> list[dict]:
+def _records(
+    rates: dict[str, list[float]], *, ceiling: float, resets: int, common: dict
+) -> list[dict]:
     median = {variant: statistics.median(values) for variant, values in rates.items()}
 
     def record(name: str, value: float, unit: str, per_round: list[float], **extra) -> dict:
@@ -366,26 +357,20 @@ def _records(rates: dict[str, list[float]], *, resets: int, common: dict) -> lis
                 ),
             )
         ],
+        record(
+            "lockstep2_ceiling",
+            ceiling,
+            "ratio",
+            [],
+            note="the most parallel2_speedup can reach given the spread of step times",
+        ),
     ]
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Parse the command line, run the benchmark and print its JSON lines.
-
-    Args:
-        argv: command-line arguments; ``sys.argv[1:]`` when ``None``.
-
-    Examples:
-        >>> main(["--quick"])  # doctest: +SKIP
-    """
+if __name__ == "__main__":
     run_main(
         run,
         description=__doc__.splitlines()[0],
         quick_help="short run, about a minute",
         seed_help="seed of actions and episodes",
-        argv=argv,
     )
-
-
-if __name__ == "__main__":
-    main()

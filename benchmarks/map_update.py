@@ -285,23 +285,10 @@ def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
     ]
 
 
-def main(argv: list[str] | None = None) -> None:
-    """Parse the command line, run the benchmark and print its JSON lines.
-
-    Args:
-        argv: command-line arguments; ``sys.argv[1:]`` when ``None``.
-
-    Examples:
-        >>> main(["--quick"])  # doctest: +SKIP
-    """
+if __name__ == "__main__":
     run_main(
         run,
         description=__doc__.splitlines()[0],
         quick_help="one round, under a minute",
         seed_help="seed of the navigation actions",
-        argv=argv,
     )
-
-
-if __name__ == "__main__":
-    main()

@@ -131,13 +131,13 @@ def _space(fields: Mapping) -> spaces.Dict:
 
 
 def _box(field: ObservationField) -> spaces.Box:
-    return spaces.Box(field.low, field.high, field.shape or (1,), dtype=field.dtype)
+    return spaces.Box(field.low, field.high, field.adapter_shape, dtype=field.dtype)
 
 
 def _arrays(obs: Mapping, fields: Mapping) -> dict:
     return {
         name: _arrays(obs[name], field)
         if isinstance(field, Mapping)
-        else np.asarray(obs[name], field.dtype).reshape(field.shape or (1,))
+        else np.asarray(obs[name], field.dtype).reshape(field.adapter_shape)
         for name, field in fields.items()
     }

@@ -127,7 +127,7 @@ def _specs(fields: Mapping) -> dict[str, TensorSpec | Composite]:
 
 
 def _spec(field: ObservationField) -> TensorSpec:
-    shape = field.shape or (1,)
+    shape = field.adapter_shape
     dtype = torch.from_numpy(np.zeros(0, field.dtype)).dtype
     if dtype == torch.bool:
         return Categorical(2, shape, dtype=torch.bool)
@@ -144,7 +144,7 @@ def _tensors(obs: Mapping, fields: Mapping) -> dict:
         if isinstance(field, Mapping):
             out[name] = _tensors(value, field)
         else:
-            out[name] = torch.from_numpy(np.asarray(value).reshape(field.shape or (1,)))
+            out[name] = torch.from_numpy(np.asarray(value).reshape(field.adapter_shape))
     return out
 
 

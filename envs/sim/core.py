@@ -50,6 +50,11 @@ class ObservationField:
     low: float
     high: float
 
+    @property
+    def adapter_shape(self) -> tuple[int, ...]:
+        """The shape both env adapters give the entry: scalars become ``(1,)``."""
+        return self.shape or (1,)
+
 
 @dataclass
 class _Episode:

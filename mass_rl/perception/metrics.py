@@ -9,7 +9,7 @@ import torch
 
 from envs.classes import CLASS_INDEX, CLASSES, PICKUPABLE_TYPES
 
-__all__ = ["ConfusionMatrix", "threshold_sweep"]
+__all__ = ["ConfusionMatrix", "ThresholdSweep"]
 
 
 class ConfusionMatrix:
@@ -62,31 +62,46 @@ class ConfusionMatrix:
         return {CLASSES[k]: None if torch.isnan(v) else float(v) for k, v in enumerate(self.iou())}
 
 
-def threshold_sweep(
-    label: torch.Tensor,
-    prediction: torch.Tensor,
-    confidence: torch.Tensor,
-    thresholds: Sequence[float] = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95),
-) -> list[dict[str, float]]:
-    """Precision and recall of the pixels a detection threshold keeps.
+class ThresholdSweep:
+    """Precision and recall of the pixels each detection threshold keeps, accumulated over batches.
 
     A kept pixel (confidence >= threshold) is correct when its class is the
     label; recall is the share of all pixels that are kept and correct.
 
-    Returns:
-        One ``{"threshold", "kept", "precision", "recall"}`` per threshold.
+    Args:
+        thresholds: keyword-only; the thresholds swept.
+
+    Examples:
+        >>> sweep = ThresholdSweep(thresholds=(0.9,))
+        >>> sweep.add(torch.tensor([0, 1]), torch.tensor([0, 2]), torch.tensor([0.95, 0.99]))
+        >>> sweep.result()[0]["precision"], sweep.result()[0]["recall"]
+        (0.5, 0.5)
     """
-    correct = prediction == label
-    out = []
-    for t in thresholds:
-        kept = confidence >= t
-        n_kept = int(kept.sum())
-        out.append(
+
+    def __init__(self, *, thresholds: Sequence[float] = (0.5, 0.6, 0.7, 0.8, 0.9, 0.95)):
+        self.thresholds = tuple(float(t) for t in thresholds)
+        self._cut = torch.tensor(self.thresholds)
+        self.kept = torch.zeros(len(self.thresholds), dtype=torch.int64)
+        self.correct = torch.zeros(len(self.thresholds), dtype=torch.int64)
+        self.pixels = 0
+
+    def add(self, label: torch.Tensor, prediction: torch.Tensor, confidence: torch.Tensor) -> None:
+        """Count one batch of pixels (any shape, the same for the three)."""
+        correct = (prediction == label).reshape(-1)
+        kept = confidence.reshape(-1, 1) >= self._cut  # (pixels, thresholds)
+        self.kept += kept.sum(0)
+        self.correct += (kept & correct[:, None]).sum(0)
+        self.pixels += label.numel()
+
+    def result(self) -> list[dict[str, float]]:
+        """One ``{"threshold", "kept", "precision", "recall"}`` per threshold."""
+        total = max(self.pixels, 1)
+        return [
             {
-                "threshold": float(t),
-                "kept": n_kept / max(label.numel(), 1),
-                "precision": float((correct & kept).sum()) / max(n_kept, 1),
-                "recall": float((correct & kept).sum()) / max(label.numel(), 1),
+                "threshold": t,
+                "kept": int(k) / total,
+                "precision": int(c) / max(int(k), 1),
+                "recall": int(c) / total,
             }
-        )
-    return out
+            for t, k, c in zip(self.thresholds, self.kept, self.correct, strict=True)
+        ]

@@ -21,7 +21,7 @@ from tqdm.auto import tqdm
 from mass_rl.budget import SimStepBudget
 from mass_rl.perception.images import GroundTruthImages, ImageSetConfig, collect_ground_truth_images
 from mass_rl.perception.learned import load_checkpoint, save_checkpoint
-from mass_rl.perception.metrics import ConfusionMatrix, threshold_sweep
+from mass_rl.perception.metrics import ConfusionMatrix, ThresholdSweep
 from mass_rl.perception.model import SegmentationNet
 
 __all__ = ["evaluate_segmenter", "train_segmentation"]
@@ -164,8 +164,7 @@ def evaluate_segmenter(
 ) -> dict[str, Any]:
     """mIoU (all classes present, pickupable ones), per-class IoU and the threshold sweep."""
     net.eval()
-    matrix = ConfusionMatrix(num_classes=net.num_classes)
-    labels, predictions, confidences = [], [], []
+    matrix, sweep = ConfusionMatrix(num_classes=net.num_classes), ThresholdSweep()
     for shard in tqdm(range(len(data.paths)), desc="evaluate", disable=not progress):
         arrays = data.shard(shard)
         for begin in range(0, len(arrays["rgb"]), batch_size):
@@ -174,11 +173,12 @@ def evaluate_segmenter(
             label = torch.from_numpy(arrays["label"][begin : begin + batch_size].astype(np.int64))
             confidence, prediction = net(net.prepare(rgb, depth)).softmax(1).max(1)
             matrix.add(label, prediction)
-            labels.append(label.reshape(-1))
-            predictions.append(prediction.reshape(-1))
-            confidences.append(confidence.reshape(-1))
-    sweep = threshold_sweep(torch.cat(labels), torch.cat(predictions), torch.cat(confidences))
-    return {**matrix.summary(), "per_class_iou": matrix.per_class(), "threshold_sweep": sweep}
+            sweep.add(label, prediction, confidence)
+    return {
+        **matrix.summary(),
+        "per_class_iou": matrix.per_class(),
+        "threshold_sweep": sweep.result(),
+    }
 
 
 def _scalars(metrics: dict[str, Any]) -> dict[str, float]:

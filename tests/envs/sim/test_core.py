@@ -16,6 +16,7 @@ import pytest
 
 from envs import metrics as M
 from envs.classes import CLASS_INDEX, OPENABLE_TYPES, PICKUPABLE_TYPES
+from envs.metrics import METRIC_NAMES
 from envs.sim import ACTIONS, AgentPose, RearrangeSim
 from envs.sim.world import VISIBILITY_DISTANCE
 from envs.tasks import make_task
@@ -32,21 +33,7 @@ PRIVILEGED_KEYS = {
     "goal_openness",
     "agent_cell",
 }
-ROOMR_METRICS = {
-    "success",
-    "prop_fixed",
-    "prop_fixed_strict",
-    "num_initially_misplaced",
-    "num_fixed",
-    "num_misplaced",
-    "num_newly_misplaced",
-    "start_energy",
-    "end_energy",
-    "energy_prop",
-    "prop_misplaced",
-    "prop_obj_seen",
-    "prop_visited",
-}
+ROOMR_METRICS = set(METRIC_NAMES)
 
 
 @pytest.fixture(scope="module")

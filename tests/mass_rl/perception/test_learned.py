@@ -17,7 +17,7 @@ from mass_rl.perception.learned import (
     load_checkpoint,
     save_checkpoint,
 )
-from mass_rl.perception.metrics import ConfusionMatrix, threshold_sweep
+from mass_rl.perception.metrics import ConfusionMatrix, ThresholdSweep
 from mass_rl.perception.model import SegmentationNet
 from mass_rl.perception.training import train_segmentation
 
@@ -68,10 +68,10 @@ def test_confusion_matrix_and_sweep_by_hand():
     iou = cm.iou()
     assert iou[0].item() == pytest.approx(0.5) and iou[1].item() == pytest.approx(1 / 3)
     assert iou[2].item() == 0.0 and cm.summary()["pixel_accuracy"] == 0.5
-    sweep = threshold_sweep(
-        torch.tensor([0, 1, 1, 2]), torch.tensor([0, 1, 2, 2]), torch.tensor([0.95, 0.6, 0.9, 0.4])
-    )
-    at_09 = next(s for s in sweep if s["threshold"] == 0.9)
+    sweep = ThresholdSweep()
+    sweep.add(torch.tensor([0, 1]), torch.tensor([0, 1]), torch.tensor([0.95, 0.6]))
+    sweep.add(torch.tensor([1, 2]), torch.tensor([2, 2]), torch.tensor([0.9, 0.4]))
+    at_09 = next(s for s in sweep.result() if s["threshold"] == 0.9)
     assert at_09["kept"] == 0.5 and at_09["precision"] == 0.5 and at_09["recall"] == 0.25
 
 
