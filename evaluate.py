@@ -3,6 +3,12 @@
 Usage::
 
     python evaluate.py agent=expert split=val episodes=100 output_dir=outputs/eval/expert_val
+    python evaluate.py agent=mass perception=gt search=oracle split=val episodes=100
+
+``agent=mass`` (:class:`mass_rl.agent.MassAgent`) takes its segmenter from
+the ``perception`` group (``gt``: ground truth, privileged; ``learned``: the
+shipped checkpoint) and its exploration from the ``search`` group
+(``random``, ``frontier``, ``oracle``: ground-truth targets, privileged).
 
 Writes ``output_dir/episodes.jsonl`` (one record per episode) and
 ``output_dir/summary.json`` (``{"episodes": N, "metrics": {name: {"mean": m,
@@ -12,6 +18,7 @@ Rerunning with the same ``output_dir`` resumes: finished episodes are skipped.
 
 from __future__ import annotations
 
+import functools
 import hashlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
@@ -19,6 +26,7 @@ from pathlib import Path
 from typing import Any
 
 import hydra
+import torch
 from omegaconf import DictConfig, OmegaConf
 
 from mass_rl.evaluation import (
@@ -48,11 +56,16 @@ class AgentSpec:
         build: ``build(sim, task, key, agent_cfg) -> agent``, called once per
             episode.
         privileged: whether the agent reads ground-truth simulator state (the
-            simulator is then built with ``privileged=True``).
+            simulator is then built with ``privileged=True``), or a function
+            of the agent config that says so.
     """
 
     build: Callable[[Any, Any, Any, DictConfig], Any]
-    privileged: bool = False
+    privileged: bool | Callable[[DictConfig], bool] = False
+
+    def needs_privileged(self, agent_cfg: DictConfig) -> bool:
+        """Whether the simulator must give privileged observations to this agent config."""
+        return bool(self.privileged(agent_cfg) if callable(self.privileged) else self.privileged)
 
 
 def episode_seed(seed: int, episode_id: str) -> int:
@@ -87,10 +100,54 @@ def _build_random(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
     return RandomAgent(num_actions=len(sim.action_names), seed=episode_seed(agent_cfg.seed, key.id))
 
 
+@functools.cache
+def _learned_segmenter(checkpoint: str) -> Any:
+    """One loaded checkpoint for all episodes."""
+    from mass_rl.perception import LearnedSegmenter
+
+    return LearnedSegmenter(checkpoint=checkpoint)
+
+
+def _build_mass(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
+    from mass_rl.agent import MassAgent
+    from mass_rl.evaluation.ground_truth import ground_truth_changes, ground_truth_openables
+    from mass_rl.perception import GroundTruthSegmenter
+    from mass_rl.search import make_search_policy
+
+    moved, opened = ground_truth_changes(task), ground_truth_openables(task)
+    search = dict(agent_cfg.search)
+    name = search.pop("name")
+    if name == "oracle":  # the "GT Semantic Search" ablation: where the changed things are
+        doors = [o.position for o in opened]
+        search["targets"] = {
+            0: [m.goal_position for m in moved] + doors,
+            1: [m.current_position for m in moved] + doors,
+        }
+    perception = agent_cfg.perception
+    segmenter = (
+        GroundTruthSegmenter()
+        if perception.name == "gt"
+        else _learned_segmenter(str(perception.checkpoint))
+    )
+    return MassAgent(
+        segmenter=segmenter,
+        search=make_search_policy(name, **search),
+        explore_steps=tuple(agent_cfg.explore_steps),
+        max_attempts=int(agent_cfg.max_attempts),
+        seed=episode_seed(agent_cfg.seed, key.id),
+        ground_truth=(moved, opened),
+    )
+
+
+def _mass_is_privileged(agent_cfg: DictConfig) -> bool:
+    return agent_cfg.perception.name == "gt" or agent_cfg.search.name == "oracle"
+
+
 #: Agent name (``configs/agent/<name>.yaml``'s ``name``) -> how to build it.
 AGENTS: dict[str, AgentSpec] = {
     "expert": AgentSpec(_build_expert, privileged=True),
     "random": AgentSpec(_build_random),
+    "mass": AgentSpec(_build_mass, privileged=_mass_is_privileged),
 }
 
 
@@ -244,6 +301,8 @@ def run(
 
     write_summary()  # consistent with episodes.jsonl even before the first episode ends
 
+    # Agents run many small tensor ops: several threads per op only thrash on a few cores.
+    torch.set_num_threads(int(cfg.get("threads", 1)))
     env = cfg.env
     wt, un = int(env.max_steps_walkthrough), int(env.max_steps_unshuffle)
     sim = make_sim(
@@ -251,7 +310,7 @@ def run(
         height=int(env.height),
         fov_deg=float(env.fov_deg),
         max_steps=(wt, un),
-        privileged=spec.privileged,
+        privileged=spec.needs_privileged(cfg.agent),
     )
 
     def agent_factory(sim: Any, task: Any, *, key: Any) -> Any:

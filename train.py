@@ -3,7 +3,7 @@
 Usage::
 
     python train.py algo=segmentation                      # the learned segmenter
-    python train.py algo=segmentation algo.epochs=1 output_dir=outputs/train/seg_try
+    python train.py algo=segmentation algo.steps=200 output_dir=outputs/train/seg_try
 
 Every algorithm counts the simulator renders it consumes in one
 :class:`~mass_rl.budget.SimStepBudget` (``budget.sim_steps``) and writes

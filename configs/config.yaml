@@ -3,12 +3,17 @@
 defaults:
   - agent: expert
   - env: default
+  # Used by agent=mass only: its segmenter (gt | learned) and search (random | frontier | oracle).
+  - perception: gt
+  - search: frontier
   - _self_
 
 # Which benchmark split to run: train | val | test.
 split: val
 # Run the first N episodes of the split, in its canonical order.
 episodes: 100
+# torch threads per op (1: agents run many small ops, more threads only thrash).
+threads: 1
 # Global seed; agents with randomness derive their per-episode seeds from it.
 seed: 0
 # episodes.jsonl and summary.json go here; rerunning with the same dir resumes.

@@ -78,7 +78,7 @@ def test_unknown_agent_group_lists_valid_ones():
         ("episodes=abc", "episodes must be an integer"),
         ("episodes=true", "episodes must be an integer"),
         ("split=dev", "split='dev' is not a split; choose one of train, val, test"),
-        ("agent.name=mass", "unknown agent 'mass'; valid agents: expert, random"),
+        ("agent.name=maas", "unknown agent 'maas'; valid agents: expert, mass, random"),
         ("output_dir=''", "output_dir must not be empty"),
         ("env.width=0", "env.width must be >= 1"),
         ("env.max_steps_unshuffle=1.5", "env.max_steps_unshuffle must be an integer"),
@@ -255,3 +255,36 @@ def test_random_agent_seeds_differ_per_episode(tmp_path, monkeypatch):
     _run(_compose(["agent=random", "seed=3", "episodes=3", f"output_dir={tmp_path}"]))
     ids = [_Key(i).id for i in range(3)]
     assert seeds == [episode_seed(3, i) for i in ids]
+
+
+def test_mass_agent_configs_and_which_need_privileged_observations():
+    spec = AGENTS["mass"]
+    for perception, search, privileged in [
+        ("gt", "frontier", True),
+        ("learned", "oracle", True),
+        ("learned", "frontier", False),
+        ("learned", "random", False),
+    ]:
+        cfg = _compose(["agent=mass", f"perception={perception}", f"search={search}"])
+        assert cfg.agent.perception.name == perception and cfg.agent.search.name == search
+        assert spec.needs_privileged(cfg.agent) is privileged
+
+
+def test_mass_agent_evaluates_and_records_what_it_found(tmp_path):
+    cfg = _compose(
+        [
+            "agent=mass",
+            "perception=gt",
+            "search=oracle",
+            "episodes=1",
+            "env.width=48",
+            "env.height=48",
+            f"output_dir={tmp_path}",
+        ]
+    )
+    summary = run(cfg, progress=False)
+    assert summary["episodes"] == 1
+    for name in ("disagreements", "disagreement_recall", "failure_missed", "prop_fixed_strict"):
+        assert name in summary["metrics"]
+    record = json.loads((tmp_path / "episodes.jsonl").read_text().splitlines()[0])
+    assert record["agent"]["search"]["name"] == "oracle" and isinstance(record["fixes"], list)

@@ -1,13 +1,19 @@
-# The segmenter (issue 5): ground-truth images from train scenes, a compact RGB-D U-Net.
+# The segmenter (issue 5): ground-truth images from train scenes, a compact RGB-D U-Net
+# trained on random crops (most around a pickupable object). See docs/perception.md.
 name: segmentation
 seed: ${seed}
-train_images: {split: train, images: 10000, width: 224, height: 224, shard_size: 500, views_per_task: 20}
-val_images: {split: val, images: 500, width: 224, height: 224, shard_size: 500, views_per_task: 20}
-widths: [16, 32, 64, 96]
-epochs: 4
-batch_size: 32
+train_images: {split: train, images: 10000, width: 224, height: 224, shard_size: 500, views_per_task: 20, object_view_share: 0.5}
+val_images: {split: val, images: 500, width: 224, height: 224, shard_size: 500, views_per_task: 20, object_view_share: 0.5}
+widths: [24, 48, 64, 96]
+head_width: 48
+steps: 20000
+batch_size: 8
+crop: 128
+object_crop_share: 0.7
+checkpoint_every: 500
 lr: 3.0e-3
 weight_decay: 1.0e-4
 # none | inverse_sqrt_frequency (rare classes weigh more in the cross-entropy)
 class_weighting: none
-threads: 2
+# 1: predictable on a shared 2-core machine (two threads thrash when another process computes)
+threads: 1

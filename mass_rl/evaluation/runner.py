@@ -8,7 +8,8 @@ The simulator and agent are duck-typed (this module imports nothing from
   ``sim.episode_metrics() -> dict[str, float]``;
   ``sim.steps_per_phase -> (walkthrough_steps, unshuffle_steps)``.
 - ``agent.reset(obs)`` at the start of an episode, ``agent.act(obs) -> action``
-  at each step.
+  at each step; optionally ``agent.episode_record() -> dict`` after the
+  last step: more fields for the episode's record (what the agent found).
 - A task key has ``id``, ``split``, ``room_type``, ``scene_index``,
   ``scene_seed``, ``episode_index`` and ``make() -> task``.
 """
@@ -56,7 +57,8 @@ def run_episode(sim: Any, agent: Any, task: Any, *, step_limit: int | None = Non
             ended the episode after this many ``step`` calls. ``None``: no limit.
 
     Returns:
-        Every metric of ``sim.episode_metrics()``, plus ``steps_walkthrough``,
+        Every metric of ``sim.episode_metrics()``, the agent's
+        ``episode_record()`` fields if it has that method, ``steps_walkthrough``,
         ``steps_unshuffle`` (from ``sim.steps_per_phase``) and ``wall_s`` (the
         wall-clock seconds from ``reset`` to the end of the episode).
 
@@ -86,9 +88,13 @@ def run_episode(sim: Any, agent: Any, task: Any, *, step_limit: int | None = Non
     wall_s = time.perf_counter() - start
 
     metrics = dict(sim.episode_metrics())
-    clash = sorted(set(metrics) & {*RECORD_KEYS, *_STEP_KEYS})
+    own = agent.episode_record() if callable(getattr(agent, "episode_record", None)) else {}
+    clash = sorted((set(metrics) | set(own)) & {*RECORD_KEYS, *_STEP_KEYS}) + sorted(
+        set(metrics) & set(own)
+    )
     if clash:
         raise ValueError(f"episode metrics {clash} clash with record fields; rename them")
+    metrics.update(own)
     steps_walkthrough, steps_unshuffle = sim.steps_per_phase
     return {
         **metrics,

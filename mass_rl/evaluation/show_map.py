@@ -40,6 +40,7 @@ from mass_rl.transforms import ground_truth_map_transform
 
 __all__ = [
     "FILE",
+    "draw_top_down",
     "main",
     "oracle_coverage_walkthrough",
     "render_oracle_walkthrough_map",
@@ -153,6 +154,22 @@ def _ground_truth_figure(sim, vmap: SemanticVoxelMap, *, title: str, path: Path)
 
 def _draw_map(ax, vmap: SemanticVoxelMap, task) -> list[int]:
     """Draw the top-down map in world metres; the classes drawn, most cells first."""
+    shown, classes = draw_top_down(ax, vmap)
+    x, y, yaw = start_frame(task)
+    shown.set_transform(Affine2D().rotate(yaw).translate(x, y) + ax.transData)
+    return classes
+
+
+def draw_top_down(ax, vmap: SemanticVoxelMap) -> tuple:
+    """Draw a map's most likely class per 5 cm cell, in its own (start-relative) metres.
+
+    Args:
+        ax: a matplotlib axes.
+        vmap: the map (top-down max over 0.025-2.5 m).
+
+    Returns:
+        The image artist and the classes drawn, most cells first.
+    """
     top = vmap.top_down(cell_size=CELL).numpy()  # (C, X, Y) in the start-relative frame
     best, mass = top.argmax(0), top.max(0)
     image = np.ones((*best.T.shape, 4))
@@ -165,10 +182,8 @@ def _draw_map(ax, vmap: SemanticVoxelMap, task) -> list[int]:
         origin="lower",
         interpolation="nearest",
     )
-    x, y, yaw = start_frame(task)
-    shown.set_transform(Affine2D().rotate(yaw).translate(x, y) + ax.transData)
     counts = np.bincount(best[mass > 0].ravel(), minlength=len(CLASSES))
-    return [int(c) for c in np.argsort(-counts) if counts[c] > 0]
+    return shown, [int(c) for c in np.argsort(-counts) if counts[c] > 0]
 
 
 def start_frame(task) -> tuple[float, float, float]:

@@ -381,10 +381,15 @@ def _pack_rgb(rgb: np.ndarray) -> np.ndarray:
     """uint8 ``(N, 3)`` -> uint64 ``r << 42 | g << 21 | b``.
 
     Sums stay exact per field for fewer than 8224 pixels; running totals may
-    wrap (unsigned: modulo 2**64), their differences do not.
+    wrap (unsigned: modulo 2**64), their differences do not. One float64
+    matrix-vector product packs all three channels in one pass (every value
+    is an integer below 2**50, exact in float64), faster than shifting three
+    strided columns.
     """
-    r, g, b = (rgb[:, i].astype(np.uint64) for i in range(3))
-    return (r << np.uint64(2 * _FIELD)) | (g << np.uint64(_FIELD)) | b
+    return (rgb.astype(np.float64) @ _FIELD_WEIGHTS).astype(np.uint64)
+
+
+_FIELD_WEIGHTS = np.array([2.0 ** (2 * _FIELD), 2.0**_FIELD, 1.0])
 
 
 def _unpack_rgb(packed: np.ndarray) -> np.ndarray:

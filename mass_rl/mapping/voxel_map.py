@@ -442,12 +442,30 @@ class SemanticVoxelMap:
         low, high = (float(v) for v in z_range)
         if not low < high:
             raise ValueError(f"z_range must be (low, high) with low < high, got {z_range!r}")
-        centers = self.centers
-        band = ((centers[:, 2] >= low) & (centers[:, 2] < high)).nonzero().squeeze(1)
-        lower = torch.tensor(self.grid.lower[:2], device=self.device)
-        # Binning voxel centres puts each voxel in exactly one cell for any cell size.
-        ij = ((centers[band, :2] - lower) / cell).floor().long()
+        grid, size = self.grid, self.grid.voxel_size
+        index = grid.unravel(self._store.keys)  # integer arithmetic: no world coordinates
+        # The voxel layers whose centres lie in the band, as exact integer bounds.
+        first = math.ceil((low - grid.lower[2]) / size - 0.5 - 1e-9)
+        last = math.ceil((high - grid.lower[2]) / size - 0.5 - 1e-9)
+        band = ((index[:, 2] >= first) & (index[:, 2] < last)).nonzero().squeeze(1)
+        ij = index[band, :2]
+        if cell != size:  # binning voxel centres puts each voxel in exactly one cell
+            ij = ((ij + 0.5) * (size / cell)).floor().long()
         return self._store.order[band], ij[:, 0] * ny + ij[:, 1]
+
+    def seen_columns(self) -> torch.Tensor:
+        """Bool ``(X, Y)`` at voxel resolution: the columns holding any observed voxel.
+
+        What a planner counts as seen (floor included), e.g. for frontiers.
+
+        Examples:
+            >>> SemanticVoxelMap().seen_columns().shape
+            torch.Size([320, 320])
+        """
+        nx, ny, nz = self.grid.shape
+        out = torch.zeros(nx * ny, dtype=torch.bool, device=self.device)
+        out[self._store.keys.to(torch.int64) // nz] = True
+        return out.view(nx, ny)
 
     def top_down(
         self, *, cell_size: float | None = None, z_range: tuple[float, float] = (0.025, 2.5)
@@ -486,6 +504,8 @@ class SemanticVoxelMap:
         cell_size: float | None = None,
         z_range: tuple[float, float] = (0.075, 1.8),
         min_occupancy: float = 0.0,
+        ignore_classes: Sequence[int] = (),
+        ignore_above: float = 0.5,
     ) -> torch.Tensor:
         """2D obstacle grid for navigation: cells holding a voxel in the height band.
 
@@ -496,6 +516,10 @@ class SemanticVoxelMap:
             cell_size: cell edge in metres, ``>= voxel_size`` (default: the voxel size).
             z_range: ``(low, high)``: voxels whose centre z lies in ``[low, high)``.
             min_occupancy: only voxels with occupancy above this count.
+            ignore_classes: voxels of these classes are no obstacles, e.g. the
+                pickupable types, which the benchmark's agent walks over.
+            ignore_above: a voxel is of an ignored class when that class's
+                probability exceeds this.
 
         Returns:
             bool ``(X, Y)``, axes as in :meth:`top_down`.
@@ -510,6 +534,20 @@ class SemanticVoxelMap:
         cell, nx, ny = self._plan_cells(cell_size)
         rows, cells = self._band_cells(cell, ny, z_range)
         solid = self._store["stats"][rows, OCCUPANCY] > min_occupancy
+        if len(ignore_classes):
+            ignored = torch.as_tensor(list(ignore_classes), dtype=torch.int64, device=self.device)
+            if not bool(((ignored >= 0) & (ignored < self.num_classes)).all()):
+                raise ValueError(
+                    f"ignore_classes must be in [0, {self.num_classes}), got {ignore_classes!r}"
+                )
+            scale = self._scale(self._store["stats"][rows, AGE])
+            values = self._store["values"].index_select(0, rows)
+            lo, hi = int(ignored.min()), int(ignored.max()) + 1
+            if len(ignored) == hi - lo and len(set(ignored.tolist())) == hi - lo:
+                values = values[:, lo:hi]  # a range of classes (e.g. the pickupables): a view
+            else:
+                values = values.index_select(1, ignored)
+            solid &= values.float().amax(1) * scale <= ignore_above
         out = torch.zeros(nx * ny, dtype=torch.bool, device=self.device)
         out[cells[solid]] = True
         return out.view(nx, ny)

@@ -3,7 +3,9 @@
 :func:`collect_ground_truth_images` renders views at random reachable cells,
 headings, pitches and crouch states of random tasks of a split, half in the
 goal layout and half in the shuffled one, and stores them in compressed
-shards (uint8 RGB, float16 depth, uint8 class labels). Collection resumes:
+shards (uint8 RGB, float16 depth, uint8 class labels, and per image the
+camera's float32 ``pose`` ``(x, y, z, yaw, pitch)``, world frame, z = camera
+height, and ``intrinsics``). Collection resumes:
 finished shards are kept, and each shard is drawn from its own seed, so an
 interrupted run ends with exactly the images of an uninterrupted one. Every
 image is one simulator render and is paid from the sample budget.
@@ -44,6 +46,12 @@ class ImageSetConfig:
         height: image height in pixels.
         shard_size: images per shard file.
         views_per_task: consecutive images from one task (a scene load is costly).
+        object_view_share: the share of views drawn among the poses from which
+            a random pickupable object is visible within reach (RoomR's
+            "visible": 1.5 m); the rest are uniform over reachable poses. Small
+            objects cover about 1% of uniform views' pixels, so without these
+            views the model barely sees them, while the agent looks at objects
+            from near when it picks them up or checks its map.
         seed: seeds every choice.
 
     Raises:
@@ -56,6 +64,7 @@ class ImageSetConfig:
     height: int = 224
     shard_size: int = 500
     views_per_task: int = 20
+    object_view_share: float = 0.5
     seed: int = 0
 
     def __post_init__(self):
@@ -64,6 +73,8 @@ class ImageSetConfig:
         for name in ("images", "width", "height", "shard_size", "views_per_task"):
             if int(getattr(self, name)) <= 0:
                 raise ValueError(f"{name} must be positive, got {getattr(self, name)!r}")
+        if not 0.0 <= float(self.object_view_share) <= 1.0:
+            raise ValueError(f"object_view_share must be in [0, 1], got {self.object_view_share!r}")
 
     @property
     def num_shards(self) -> int:
@@ -149,37 +160,60 @@ def _render_ground_truth_shard(
         "rgb": np.empty((n, h, w, 3), np.uint8),
         "depth": np.empty((n, h, w), np.float16),
         "label": np.empty((n, h, w), np.uint8),
+        "pose": np.empty((n, 5), np.float32),
+        "intrinsics": np.repeat(sim.camera.intrinsics()[None].astype(np.float32), n, 0),
     }
     world = sim.world
-    cells = None
+    reachable = None
     for i in range(n):
         if i % config.views_per_task == 0:
-            cells = _load_ground_truth_state(world, keys[int(rng.integers(len(keys)))].make(), rng)
-        i_cell, j_cell = cells[int(rng.integers(len(cells)))]
-        pose = AgentPose(
-            int(i_cell),
-            int(j_cell),
-            int(rng.integers(4)),
-            int(rng.integers(4)),
-            bool(rng.random() < STANDING_SHARE),
-        )
+            reachable = _load_ground_truth_state(
+                world, keys[int(rng.integers(len(keys)))].make(), rng
+            )
+        pose = None
+        if rng.random() < config.object_view_share:
+            pose = _object_view(world, reachable, rng)
+        if pose is None:
+            pose = _uniform_view(reachable, rng)
         if budget is not None:
             budget.spend(1)
         rgb, depth, seg = world.render(pose)
         arrays["rgb"][i], arrays["depth"][i] = rgb, depth
         arrays["label"][i] = world.built.class_lut[seg + 1]
+        arrays["pose"][i] = (*pose.eye(), pose.yaw, pose.pitch)
         bar.update(1)
     return arrays
 
 
 def _load_ground_truth_state(world, task, rng: np.random.Generator) -> np.ndarray:
-    """Load ``task``'s scene in its goal or shuffled layout; the reachable cells."""
+    """Load ``task``'s scene in its goal or shuffled layout; the bool grid of reachable cells."""
     world.load(task.scene)
     if rng.random() < 0.5:
         world.set_state(task.start_placements, task.start_openness)
     else:
         world.set_state(task.goal_placements, task.goal_openness)
-    return np.argwhere(world.reachable(*task.start_cell))
+    return world.reachable(*task.start_cell)
+
+
+def _uniform_view(reachable: np.ndarray, rng: np.random.Generator) -> AgentPose:
+    cells = np.argwhere(reachable)
+    i_cell, j_cell = cells[int(rng.integers(len(cells)))]
+    return AgentPose(
+        int(i_cell),
+        int(j_cell),
+        int(rng.integers(4)),
+        int(rng.integers(4)),
+        bool(rng.random() < STANDING_SHARE),
+    )
+
+
+def _object_view(world, reachable: np.ndarray, rng: np.random.Generator) -> AgentPose | None:
+    """A random pose from which a random pickupable is visible within reach (None if none)."""
+    k = int(rng.integers(len(world.placements)))
+    poses = world.interactable_poses(
+        world.sample_points(k), reachable, target=world.body_of_object(k)
+    )
+    return poses[int(rng.integers(len(poses)))] if poses else None
 
 
 def _save_atomically(path: Path, arrays: dict[str, np.ndarray]) -> None:
@@ -190,7 +224,7 @@ def _save_atomically(path: Path, arrays: dict[str, np.ndarray]) -> None:
 
 
 class GroundTruthImages(Dataset):
-    """The collected images as a torch ``Dataset`` of ``(rgb, depth, label)``.
+    """The collected images as a torch ``Dataset`` of dicts (the shard keys, one image each).
 
     Args:
         folder: a folder written by :func:`collect_ground_truth_images`.
@@ -200,7 +234,8 @@ class GroundTruthImages(Dataset):
 
     Examples:
         >>> data = GroundTruthImages("outputs/segmentation/images")  # doctest: +SKIP
-        >>> rgb, depth, label = data[0]  # doctest: +SKIP
+        >>> data[0]["rgb"].shape  # doctest: +SKIP
+        torch.Size([224, 224, 3])
     """
 
     def __init__(self, folder: Path | str):
@@ -216,7 +251,8 @@ class GroundTruthImages(Dataset):
         self._cached: tuple[int, dict[str, np.ndarray]] | None = None
 
     def shard(self, index: int) -> dict[str, np.ndarray]:
-        """The arrays of shard ``index`` (``rgb``, ``depth``, ``label``); the last one is cached."""
+        """The arrays of shard ``index`` (``rgb``, ``depth``, ``label``, ``pose``,
+        ``intrinsics``); the last one is cached."""
         if self._cached is None or self._cached[0] != index:
             with np.load(self.paths[index]) as data:
                 self._cached = (index, {key: data[key] for key in data.files})
@@ -225,13 +261,8 @@ class GroundTruthImages(Dataset):
     def __len__(self) -> int:
         return self.config.images
 
-    def __getitem__(self, index: int) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
         if not 0 <= index < len(self):
             raise IndexError(f"index {index} is outside the {len(self)} images")
         shard, row = divmod(index, self.config.shard_size)
-        arrays = self.shard(shard)
-        return (
-            torch.from_numpy(arrays["rgb"][row]),
-            torch.from_numpy(arrays["depth"][row].astype(np.float32)),
-            torch.from_numpy(arrays["label"][row].astype(np.int64)),
-        )
+        return {key: torch.from_numpy(a[row]) for key, a in self.shard(shard).items()}

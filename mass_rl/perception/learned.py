@@ -8,12 +8,12 @@ from typing import Any
 import torch
 
 from envs.classes import CLASSES
-from mass_rl.perception.model import SegmentationNet
+from mass_rl.perception.model import SegmentationNet, pixel_heights
 from mass_rl.perception.segmenters import Segmentation, Segmenter
 
 __all__ = ["CheckpointError", "LearnedSegmenter", "load_checkpoint", "save_checkpoint"]
 
-FORMAT = "mass-rl-segmentation-v1"
+FORMAT = "mass-rl-segmentation-v2"  # v2: half-resolution logits, head_width
 
 
 class CheckpointError(ValueError):
@@ -33,6 +33,7 @@ def save_checkpoint(path: Path | str, net: SegmentationNet, **extra: Any) -> Non
             "format": FORMAT,
             "classes": list(CLASSES[: net.num_classes]),
             "widths": list(net.widths),
+            "head_width": net.head_width,
             "state_dict": net.state_dict(),
             **extra,
         },
@@ -65,7 +66,9 @@ def load_checkpoint(path: Path | str) -> tuple[SegmentationNet, dict[str, Any]]:
             f"{path} was trained for another class table ({len(data['classes'])} classes); "
             f"this code has {len(CLASSES)} (envs.CLASSES): retrain with train.py algo=segmentation"
         )
-    net = SegmentationNet(num_classes=len(CLASSES), widths=data["widths"])
+    net = SegmentationNet(
+        num_classes=len(CLASSES), widths=data["widths"], head_width=data["head_width"]
+    )
     net.load_state_dict(data["state_dict"])
     extra = {k: v for k, v in data.items() if k not in ("state_dict", "format")}
     return net.eval(), extra
@@ -78,29 +81,48 @@ class LearnedSegmenter(Segmenter):
         checkpoint: keyword-only; a file written by ``train.py algo=segmentation``.
         rgb_key: keyword-only; the RGB entry it reads.
         depth_key: keyword-only; the depth entry it reads.
+        intrinsics_key: keyword-only; the camera's ``K`` entry.
+        pose_key: keyword-only; the camera pose entry ``(x, y, z, yaw, pitch)``,
+            z = camera height above the floor (for :func:`pixel_heights`).
 
     Examples:
         >>> segmenter = LearnedSegmenter(checkpoint="checkpoints/segmenter.pt")  # doctest: +SKIP
-        >>> segmenter(rgb, depth).class_index.shape  # doctest: +SKIP
+        >>> segmenter(rgb, depth, intrinsics, pose).class_index.shape  # doctest: +SKIP
         torch.Size([224, 224])
     """
 
-    def __init__(self, *, checkpoint: Path | str, rgb_key: str = "rgb", depth_key: str = "depth"):
+    def __init__(
+        self,
+        *,
+        checkpoint: Path | str,
+        rgb_key: str = "rgb",
+        depth_key: str = "depth",
+        intrinsics_key: str = "intrinsics",
+        pose_key: str = "pose",
+    ):
         self.net, self.info = load_checkpoint(checkpoint)
-        self.in_keys = (rgb_key, depth_key)
+        self.in_keys = (rgb_key, depth_key, intrinsics_key, pose_key)
 
     @torch.inference_mode()
-    def __call__(self, rgb: torch.Tensor, depth: torch.Tensor) -> Segmentation:
+    def __call__(
+        self, rgb: torch.Tensor, depth: torch.Tensor, intrinsics: torch.Tensor, pose: torch.Tensor
+    ) -> Segmentation:
+        batch = rgb.shape[:-3]
         if rgb.shape[-1] != 3 or rgb.shape[:-1] != depth.shape:
             raise ValueError(
                 f"rgb must be (..., H, W, 3) and depth (..., H, W); got {tuple(rgb.shape)} "
                 f"and {tuple(depth.shape)}"
             )
-        batch = rgb.shape[:-3]
-        logits = self.net(
-            self.net.prepare(rgb.reshape(-1, *rgb.shape[-3:]), depth.reshape(-1, *depth.shape[-2:]))
+        if intrinsics.shape != (*batch, 3, 3) or pose.shape != (*batch, 5):
+            raise ValueError(
+                f"intrinsics must be {(*batch, 3, 3)} and pose {(*batch, 5)} for rgb "
+                f"{tuple(rgb.shape)}; got {tuple(intrinsics.shape)} and {tuple(pose.shape)}"
+            )
+        depth = depth.reshape(-1, *depth.shape[-2:])
+        height = pixel_heights(depth, intrinsics.reshape(-1, 3, 3), pose.reshape(-1, 5))
+        confidence, index = self.net.predict(
+            self.net.prepare(rgb.reshape(-1, *rgb.shape[-3:]), depth, height)
         )
-        confidence, index = logits.softmax(1).max(1)
         return Segmentation(
             index.reshape(*batch, *index.shape[-2:]), confidence.reshape(*batch, *index.shape[-2:])
         )

@@ -3,10 +3,19 @@
 Why not Mask R-CNN (the paper's) or a torchvision segmentation model: none
 can be downloaded pretrained here, Mask R-CNN will not train on two CPU
 cores, and even torchvision's smallest (LR-ASPP MobileNetV3) infers several
-times slower than the simulator renders a frame on one thread. This U-Net of
-depthwise-separable blocks sees RGB and depth (geometry separates what
-colour alone confuses), works at 1/2 resolution inside, and returns logits
-at the input resolution.
+times slower than the simulator renders a frame on one thread.
+
+This U-Net of depthwise-separable blocks sees RGB, depth and each pixel's
+height above the floor (from depth, intrinsics and the camera's pose).
+Geometry separates what colour alone confuses: furniture types share the same
+wood colours, and a table top's height is a cue a 1x1 filter reads at once.
+
+It predicts at half resolution: each output pixel is the class of the input
+pixel at twice its coordinates (``labels[..., ::2, ::2]``, see
+:meth:`SegmentationNet.targets`), and :meth:`SegmentationNet.predict` repeats
+it over its 2 x 2 block. Upsampling 66 channels of logits to the input
+resolution and taking their softmax there would cost three times the network
+itself on a CPU; repeating the argmax and its probability costs almost nothing.
 """
 
 from __future__ import annotations
@@ -18,10 +27,41 @@ from torch import nn
 from torch.nn import functional as F
 
 from envs.classes import CLASSES
+from mass_rl.mapping.projection import pixel_rays
 
-__all__ = ["SegmentationNet"]
+__all__ = ["SegmentationNet", "pixel_heights"]
 
 DEPTH_SCALE = 5.0  # metres to roughly unit range (rooms are at most 8 m across)
+HEIGHT_SCALE = 2.0  # metres to roughly unit range (ceilings are at 2.6 m)
+INPUTS = 5  # RGB, depth, height
+
+
+def pixel_heights(
+    depth: torch.Tensor, intrinsics: torch.Tensor, pose: torch.Tensor
+) -> torch.Tensor:
+    """Height above the floor of each pixel's surface point (the camera's where depth is 0).
+
+    Args:
+        depth: ``(B, H, W)`` planar depth, metres.
+        intrinsics: ``(B, 3, 3)`` the cameras' ``K``.
+        pose: ``(B, 5)`` camera poses ``(x, y, z, yaw, pitch)``; ``z`` is the
+            camera's height above the floor (as in the observation ``pose``).
+
+    Returns:
+        float32 ``(B, H, W)`` heights in metres.
+
+    Examples:
+        >>> k = torch.tensor([[[1.0, 0, 1], [0, 1, 1], [0, 0, 1]]])
+        >>> pose = torch.tensor([[0.0, 0, 1.5, 0, 0]])  # level camera, 1.5 m high
+        >>> pixel_heights(torch.full((1, 2, 2), 2.0), k, pose)[0].tolist()  # rows above, below
+        [[2.5, 2.5], [1.5, 1.5]]
+    """
+    b, h, w = depth.shape
+    ray_down = torch.stack([pixel_rays(k, h, w)[1] for k in intrinsics]).view(b, h, w)
+    pitch = pose[:, 4].to(torch.float32).view(b, 1, 1)
+    camera = pose[:, 2].to(torch.float32).view(b, 1, 1)
+    # z of R @ (x, y, 1) * depth: the image's y points down, pitch > 0 looks down.
+    return camera - depth.to(torch.float32) * (ray_down * pitch.cos() + pitch.sin())
 
 
 def _conv(cin: int, cout: int, *, stride: int = 1) -> nn.Sequential:
@@ -45,29 +85,42 @@ def _separable(cin: int, cout: int, *, stride: int = 1) -> nn.Sequential:
 
 
 class SegmentationNet(nn.Module):
-    """RGB-D in, per-pixel class logits out.
+    """RGB-D in, per-pixel class logits out, at half resolution.
 
     Args:
         num_classes: keyword-only; output classes (default ``len(envs.CLASSES)``).
-        widths: keyword-only; channels at 1/2, 1/4, 1/8 and 1/16 resolution.
+        widths: keyword-only; encoder channels at 1/2, 1/4, 1/8 and 1/16 resolution.
+        head_width: keyword-only; channels of the last decoder block (1/2
+            resolution), from which a 1x1 convolution gives the logits.
 
     Examples:
         >>> net = SegmentationNet().eval()
         >>> rgb = torch.zeros(2, 64, 64, 3, dtype=torch.uint8)
-        >>> net(net.prepare(rgb, torch.ones(2, 64, 64))).shape
-        torch.Size([2, 66, 64, 64])
+        >>> x = net.prepare(rgb, torch.ones(2, 64, 64), torch.ones(2, 64, 64))
+        >>> net(x).shape
+        torch.Size([2, 66, 32, 32])
+        >>> confidence, index = net.predict(x)
+        >>> index.shape
+        torch.Size([2, 64, 64])
     """
 
     def __init__(
-        self, *, num_classes: int = len(CLASSES), widths: Sequence[int] = (16, 32, 64, 96)
+        self,
+        *,
+        num_classes: int = len(CLASSES),
+        widths: Sequence[int] = (24, 48, 64, 96),
+        head_width: int = 48,
     ):
         super().__init__()
         if len(widths) != 4 or min(widths) <= 0:
             raise ValueError(f"widths must be 4 positive channel counts, got {widths!r}")
+        if int(head_width) <= 0:
+            raise ValueError(f"head_width must be a positive channel count, got {head_width!r}")
         w1, w2, w3, w4 = widths
         self.num_classes = int(num_classes)
         self.widths = tuple(int(w) for w in widths)
-        self.stem = _conv(4, w1, stride=2)
+        self.head_width = int(head_width)
+        self.stem = nn.Sequential(_conv(INPUTS, w1, stride=2), _separable(w1, w1))
         self.down = nn.ModuleList(
             [
                 _separable(w1, w2, stride=2),
@@ -76,19 +129,37 @@ class SegmentationNet(nn.Module):
             ]
         )
         self.up = nn.ModuleList(
-            [_separable(w4 + w3, w3), _separable(w3 + w2, w2), _separable(w2 + w1, w1)]
+            [_separable(w4 + w3, w3), _separable(w3 + w2, w2), _separable(w2 + w1, head_width)]
         )
-        self.head = nn.Conv2d(w1, self.num_classes, 1)
+        self.head = nn.Conv2d(head_width, self.num_classes, 1)
 
     @staticmethod
-    def prepare(rgb: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
-        """uint8 ``(B, H, W, 3)`` RGB and ``(B, H, W)`` metres to the ``(B, 4, H, W)`` input."""
+    def prepare(rgb: torch.Tensor, depth: torch.Tensor, height: torch.Tensor) -> torch.Tensor:
+        """uint8 ``(B, H, W, 3)`` RGB, ``(B, H, W)`` depth and height (metres) to the input.
+
+        Returns:
+            float32 ``(B, 5, H, W)``; see :func:`pixel_heights` for ``height``.
+        """
         image = rgb.permute(0, 3, 1, 2).to(torch.float32).div_(255.0)
-        return torch.cat([image, depth.unsqueeze(1).to(torch.float32) / DEPTH_SCALE], 1)
+        geometry = [
+            depth.unsqueeze(1).to(torch.float32) / DEPTH_SCALE,
+            height.unsqueeze(1).to(torch.float32) / HEIGHT_SCALE,
+        ]
+        return torch.cat([image, *geometry], 1)
+
+    @staticmethod
+    def targets(label: torch.Tensor) -> torch.Tensor:
+        """The labels of the output pixels: ``label[..., ::2, ::2]`` of ``(..., H, W)`` labels."""
+        return label[..., ::2, ::2]
+
+    def predict(self, x: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """Softmax confidence and class index at the input resolution, both ``(B, H, W)``."""
+        confidence, index = self(x).softmax(1).max(1)
+        size = x.shape[-2:]
+        return _repeat2(confidence, size), _repeat2(index, size)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """``(B, 4, H, W)`` input (see :meth:`prepare`) to ``(B, C, H, W)`` logits."""
-        size = x.shape[-2:]
+        """``(B, 5, H, W)`` input (see :meth:`prepare`) to ``(B, C, ceil(H / 2), ceil(W / 2))``."""
         skips = [self.stem(x)]
         for block in self.down:
             skips.append(block(skips[-1]))
@@ -97,4 +168,10 @@ class SegmentationNet(nn.Module):
             skip = skips.pop()
             y = F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False)
             y = block(torch.cat([y, skip], 1))
-        return F.interpolate(self.head(y), size=size, mode="bilinear", align_corners=False)
+        return self.head(y)
+
+
+def _repeat2(half: torch.Tensor, size: torch.Size) -> torch.Tensor:
+    """Each half-resolution pixel over its 2 x 2 block, cut to ``size`` (odd sizes)."""
+    full = half.repeat_interleave(2, dim=-2).repeat_interleave(2, dim=-1)
+    return full[..., : size[0], : size[1]]

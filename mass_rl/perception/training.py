@@ -1,8 +1,8 @@
 """Train the segmenter on ground-truth images: ``train.py algo=segmentation``.
 
 Steps, each resumable: collect train and val images (every image paid from
-the sample budget), train :class:`SegmentationNet` with cross-entropy,
-saving ``last.pt`` after every epoch, then evaluate on the val images and
+the sample budget), train :class:`SegmentationNet` with cross-entropy on
+random crops, saving ``last.pt`` as it goes, then evaluate on the val images and
 write ``segmenter.pt``, ``metrics.json`` and ``MODEL_CARD.md``.
 """
 
@@ -18,19 +18,26 @@ import torch
 from torch.nn import functional as F
 from tqdm.auto import tqdm
 
+from envs.classes import CLASS_INDEX, PICKUPABLE_TYPES
 from mass_rl.budget import SimStepBudget
 from mass_rl.perception.images import GroundTruthImages, ImageSetConfig, collect_ground_truth_images
 from mass_rl.perception.learned import load_checkpoint, save_checkpoint
 from mass_rl.perception.metrics import ConfusionMatrix, ThresholdSweep
-from mass_rl.perception.model import SegmentationNet
+from mass_rl.perception.model import SegmentationNet, pixel_heights
 
-__all__ = ["evaluate_segmenter", "train_segmentation"]
+__all__ = ["CropSampler", "evaluate_segmenter", "train_segmentation"]
 
 
 def train_segmentation(
     cfg: dict[str, Any], out: Path, *, budget: SimStepBudget, logger=None, progress: bool = True
 ) -> dict[str, Any]:
     """Collect images, train, evaluate; the metrics written to ``out/metrics.json``.
+
+    Training draws ``steps`` batches of random crops (see :class:`CropSampler`)
+    from the train images held in memory; ``last.pt`` (model, optimizer,
+    schedule, step) is written every ``checkpoint_every`` steps. Each batch is
+    drawn from the seed ``(seed, step)``, so a resumed run trains exactly the
+    model of an uninterrupted one.
 
     Args:
         cfg: the ``algo`` config (see ``configs/algo/segmentation.yaml``).
@@ -51,33 +58,29 @@ def train_segmentation(
     )
     collect_ground_truth_images(out / "images" / "val", val_set, budget=budget, progress=progress)
     torch.manual_seed(seed)
-    net = SegmentationNet(widths=cfg["widths"])
+    net = SegmentationNet(widths=cfg["widths"], head_width=cfg["head_width"])
     optimizer = torch.optim.AdamW(net.parameters(), lr=cfg["lr"], weight_decay=cfg["weight_decay"])
-    epochs = int(cfg["epochs"])
-    data = GroundTruthImages(out / "images" / "train")
-    batch = int(cfg["batch_size"])
-    # Batches never straddle shards (each shard is loaded once per epoch).
-    steps_per_epoch = sum(
-        -(-train_set.shard_images(k) // batch) for k in range(train_set.num_shards)
-    )
-    scheduler = torch.optim.lr_scheduler.OneCycleLR(
-        optimizer, max_lr=cfg["lr"], total_steps=epochs * steps_per_epoch
-    )
-    start = _resume(out / "last.pt", net, optimizer, scheduler)
-    weights = _class_weights(data, cfg.get("class_weighting", "none"), net.num_classes)
+    steps = int(cfg["steps"])
+    scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=cfg["lr"], total_steps=steps)
+    done = _resume(out / "last.pt", net, optimizer, scheduler)
     began = time.perf_counter()
-    for epoch in range(start, epochs):
-        loss = _train_epoch(
-            net, optimizer, scheduler, data, cfg, epoch, weights=weights, progress=progress
+    if done < steps:
+        data = GroundTruthImages(out / "images" / "train")
+        sampler = CropSampler(
+            data, crop=int(cfg["crop"]), object_share=float(cfg["object_crop_share"]), seed=seed
         )
-        if logger is not None:
-            logger.log_scalar("segmentation/train_loss", loss, step=epoch + 1)
-        save_checkpoint(
-            out / "last.pt",
+        weights = _class_weights(data, cfg.get("class_weighting", "none"), net.num_classes)
+        _train_steps(
             net,
-            epoch=epoch + 1,
-            optimizer=optimizer.state_dict(),
-            scheduler=scheduler.state_dict(),
+            optimizer,
+            scheduler,
+            sampler,
+            cfg,
+            out,
+            done=done,
+            weights=weights,
+            logger=logger,
+            progress=progress,
         )
     metrics = evaluate_segmenter(net, GroundTruthImages(out / "images" / "val"), progress=progress)
     metrics.update(
@@ -85,26 +88,26 @@ def train_segmentation(
         train_images=train_set.images,
         val_images=val_set.images,
         train_seconds_this_run=round(time.perf_counter() - began, 1),
-        epochs=epochs,
+        steps=steps,
     )
     save_checkpoint(out / "segmenter.pt", net, metrics=_scalars(metrics))
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2))
     _write_model_card(out, cfg, metrics)
     if logger is not None:
         for name in ("miou_all", "miou_pickupable", "pixel_accuracy"):
-            logger.log_scalar(f"segmentation/{name}", metrics[name], step=epochs)
+            logger.log_scalar(f"segmentation/{name}", metrics[name], step=steps)
     return metrics
 
 
 def _resume(path: Path, net: SegmentationNet, optimizer, scheduler) -> int:
-    """Load ``last.pt`` into the model, optimizer and schedule if it exists; the epochs done."""
+    """Load ``last.pt`` into the model, optimizer and schedule if it exists; the steps done."""
     if not path.is_file():
         return 0
     saved, extra = load_checkpoint(path)
     net.load_state_dict(saved.state_dict())
     optimizer.load_state_dict(extra["optimizer"])
     scheduler.load_state_dict(extra["scheduler"])
-    return int(extra["epoch"])
+    return int(extra["step"])
 
 
 CLASS_WEIGHTINGS = ("none", "inverse_sqrt_frequency")
@@ -130,32 +133,136 @@ def _class_weights(data: GroundTruthImages, mode: str, num_classes: int) -> torc
     return torch.tensor(weights, dtype=torch.float32)
 
 
-def _train_epoch(
-    net, optimizer, scheduler, data: GroundTruthImages, cfg, epoch: int, *, weights, progress
-):
-    """One pass, shard by shard (each shard is loaded once), shuffled from ``(seed, epoch)``."""
+class CropSampler:
+    """Random training crops from the train images, most of them around a pickupable object.
+
+    Pickupable objects cover about 2% of the pixels; crops centred on one
+    (``object_share`` of them) show the model the small classes far more
+    often than whole images would, at a fraction of the pixels per step. The
+    network is fully convolutional, so it then runs on whole images.
+
+    Args:
+        data: the collected images (all are loaded into memory: 6 bytes a pixel).
+        crop: keyword-only; crop edge in pixels (even; cut to the image size).
+        object_share: keyword-only; the share of crops centred near a pickupable pixel.
+        seed: keyword-only; batch ``step`` is drawn from the seed ``(seed, step)``.
+
+    Examples:
+        >>> sampler = CropSampler(GroundTruthImages("run/images/train"), crop=128,
+        ...                       object_share=0.7, seed=0)  # doctest: +SKIP
+        >>> rgb, depth, label = sampler.batch(step=0, size=8)  # doctest: +SKIP
+    """
+
+    ANCHORS = 32  # pickupable pixels remembered per image, to centre crops on
+
+    def __init__(self, data: GroundTruthImages, *, crop: int, object_share: float, seed: int):
+        if not 0.0 <= object_share <= 1.0:
+            raise ValueError(f"object_crop_share must be in [0, 1], got {object_share!r}")
+        shards = [data.shard(k) for k in range(len(data.paths))]
+        self.arrays = {
+            key: np.concatenate([s[key] for s in shards]) for key in ("rgb", "depth", "label")
+        }
+        self.arrays["height"] = np.concatenate([_heights(s).numpy() for s in shards])
+        n, h, w = self.arrays["label"].shape
+        self.crop = min(int(crop), h, w) // 2 * 2
+        if self.crop <= 0:
+            raise ValueError(f"crop must be at least 2 pixels, got {crop!r}")
+        self.object_share, self.seed = object_share, int(seed)
+        pickupable = np.zeros(256, bool)
+        pickupable[[CLASS_INDEX[t] for t in PICKUPABLE_TYPES]] = True
+        rng = np.random.default_rng(self.seed)  # batches use (seed, step)
+        self.anchors = [
+            _some(np.flatnonzero(pickupable[label]), self.ANCHORS, rng)
+            for label in self.arrays["label"]
+        ]
+
+    def batch(self, *, step: int, size: int) -> tuple[torch.Tensor, torch.Tensor]:
+        """Network inputs ``(size, 5, c, c)`` and int64 labels ``(size, c, c)`` of crops."""
+        rng = np.random.default_rng([self.seed, step])
+        n, h, w = self.arrays["label"].shape
+        rows = rng.integers(n, size=size)
+        corners = [self._corner(int(i), h, w, rng) for i in rows]
+        crops = {
+            key: np.stack(
+                [
+                    a[i, y : y + self.crop, x : x + self.crop]
+                    for i, (y, x) in zip(rows, corners, strict=True)
+                ]
+            )
+            for key, a in self.arrays.items()
+        }
+        inputs = SegmentationNet.prepare(
+            *(torch.from_numpy(crops[key]) for key in ("rgb", "depth", "height"))
+        )
+        return inputs, torch.from_numpy(crops["label"].astype(np.int64))
+
+    def _corner(self, image: int, h: int, w: int, rng: np.random.Generator) -> tuple[int, int]:
+        """A crop's top-left corner (even, so output pixels keep their input alignment)."""
+        c, anchors = self.crop, self.anchors[image]
+        if len(anchors) and rng.random() < self.object_share:
+            cy, cx = divmod(int(anchors[rng.integers(len(anchors))]), w)
+            shift = rng.integers(-c // 4, c // 4 + 1, size=2)
+            y, x = cy - c // 2 + shift[0], cx - c // 2 + shift[1]
+        else:
+            y, x = rng.integers(0, h - c + 1), rng.integers(0, w - c + 1)
+        y, x = int(np.clip(y, 0, h - c)), int(np.clip(x, 0, w - c))
+        return y - y % 2, x - x % 2
+
+
+def _heights(arrays: dict[str, np.ndarray]) -> torch.Tensor:
+    """:func:`pixel_heights` of a shard's (or a slice's) images."""
+    return pixel_heights(*(torch.from_numpy(arrays[k]) for k in ("depth", "intrinsics", "pose")))
+
+
+def _some(values: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
+    return values if len(values) <= k else rng.choice(values, k, replace=False)
+
+
+def _train_steps(
+    net,
+    optimizer,
+    scheduler,
+    sampler: CropSampler,
+    cfg,
+    out: Path,
+    *,
+    done: int,
+    weights,
+    logger,
+    progress,
+) -> None:
+    """Steps ``done`` to ``cfg["steps"]``, writing ``last.pt`` every ``checkpoint_every``."""
     net.train()
-    rng = np.random.default_rng([int(cfg["seed"]), epoch])
-    batch_size, total, seen = int(cfg["batch_size"]), 0.0, 0
-    bar = tqdm(total=len(data), desc=f"epoch {epoch + 1}", unit="img", disable=not progress)
-    for shard in rng.permutation(len(data.paths)):
-        arrays = data.shard(int(shard))
-        order = rng.permutation(len(arrays["rgb"]))
-        for begin in range(0, len(order), batch_size):
-            rows = np.sort(order[begin : begin + batch_size])
-            rgb = torch.from_numpy(arrays["rgb"][rows])
-            depth = torch.from_numpy(arrays["depth"][rows].astype(np.float32))
-            label = torch.from_numpy(arrays["label"][rows].astype(np.int64))
-            loss = F.cross_entropy(net(net.prepare(rgb, depth)), label, weight=weights)
-            optimizer.zero_grad(set_to_none=True)
-            loss.backward()
-            optimizer.step()
-            scheduler.step()
-            total += loss.item() * len(rows)
-            seen += len(rows)
-            bar.update(len(rows))
+    steps, every, size = int(cfg["steps"]), int(cfg["checkpoint_every"]), int(cfg["batch_size"])
+    bar = tqdm(
+        total=steps, initial=done, desc="segmentation training", unit="step", disable=not progress
+    )
+    total = 0.0
+    for step in range(done, steps):
+        inputs, label = sampler.batch(step=step, size=size)
+        logits = net(inputs)
+        loss = F.cross_entropy(logits, net.targets(label), weight=weights)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        scheduler.step()
+        total += loss.item()
+        bar.update(1)
+        if (step + 1) % every == 0 or step + 1 == steps:
+            bar.set_postfix(loss=f"{total / (step % every + 1):.3f}")
+            if logger is not None:
+                logger.log_scalar(
+                    "segmentation/train_loss", total / (step % every + 1), step=step + 1
+                )
+            save_checkpoint(
+                out / "last.pt",
+                net,
+                step=step + 1,
+                optimizer=optimizer.state_dict(),
+                scheduler=scheduler.state_dict(),
+            )
+            total = 0.0
     bar.close()
-    return total / max(seen, 1)
 
 
 @torch.inference_mode()
@@ -168,10 +275,12 @@ def evaluate_segmenter(
     for shard in tqdm(range(len(data.paths)), desc="evaluate", disable=not progress):
         arrays = data.shard(shard)
         for begin in range(0, len(arrays["rgb"]), batch_size):
-            rgb = torch.from_numpy(arrays["rgb"][begin : begin + batch_size])
-            depth = torch.from_numpy(arrays["depth"][begin : begin + batch_size].astype(np.float32))
-            label = torch.from_numpy(arrays["label"][begin : begin + batch_size].astype(np.int64))
-            confidence, prediction = net(net.prepare(rgb, depth)).softmax(1).max(1)
+            part = {key: a[begin : begin + batch_size] for key, a in arrays.items()}
+            inputs = net.prepare(
+                torch.from_numpy(part["rgb"]), torch.from_numpy(part["depth"]), _heights(part)
+            )
+            label = torch.from_numpy(part["label"].astype(np.int64))
+            confidence, prediction = net.predict(inputs)
             matrix.add(label, prediction)
             sweep.add(label, prediction, confidence)
     return {

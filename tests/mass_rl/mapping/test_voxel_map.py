@@ -405,6 +405,23 @@ class TestQueries:
         assert not top_map.obstacles(cell_size=0.25, min_occupancy=0.5).any()
         assert not top_map.obstacles(cell_size=0.25, z_range=(0.6, 1.8)).any()
 
+    def test_seen_columns_hold_every_voxel_floor_included(self, top_map):
+        seen = top_map.seen_columns()
+        assert seen.shape == (320, 320)
+        assert torch.equal(seen, top_map.obstacles(z_range=(-1.0, 4.0)))
+        assert seen.sum() > top_map.obstacles().sum() > 0  # the floor is seen, not an obstacle
+
+    def test_obstacles_ignore_classes_walked_over(self, top_map):
+        # The box's class probability is 0.5 (one frame, eps = 0.5).
+        assert not top_map.obstacles(cell_size=0.25, ignore_classes=[BOX], ignore_above=0.4).any()
+        spread = top_map.obstacles(cell_size=0.25, ignore_classes=[BOX - 2, BOX], ignore_above=0.4)
+        assert not spread.any(), "a set of classes that is not a range works too"
+        kept = top_map.obstacles(cell_size=0.25, ignore_classes=[BOX], ignore_above=0.5)
+        assert torch.equal(kept, top_map.obstacles(cell_size=0.25))
+        assert torch.equal(top_map.obstacles(ignore_classes=[BOX - 1]), top_map.obstacles())
+        with pytest.raises(ValueError, match="ignore_classes"):
+            top_map.obstacles(ignore_classes=[C])
+
     def test_crop(self, top_map):
         crop = top_map.crop((150, 150, 5), (170, 172, 20))
         assert crop.shape == (C, 20, 22, 15)

@@ -61,11 +61,11 @@ def test_dataset_reads_what_was_written(tmp_path):
     paths = collect_ground_truth_images(tmp_path, CONFIG, progress=False)
     data = GroundTruthImages(tmp_path)
     assert len(data) == 6
-    rgb, depth, label = data[5]
+    item = data[5]
     stored = _arrays(paths)[1]
-    np.testing.assert_array_equal(rgb.numpy(), stored["rgb"][1])
-    np.testing.assert_array_equal(label.numpy(), stored["label"][1])
-    assert depth.dtype.is_floating_point and label.dtype.is_signed
+    for key in ("rgb", "depth", "label", "pose", "intrinsics"):
+        np.testing.assert_array_equal(item[key].numpy(), stored[key][1])
+    assert item["pose"].shape == (5,) and item["intrinsics"].shape == (3, 3)
     with pytest.raises(IndexError):
         data[6]
     with pytest.raises(FileNotFoundError, match="manifest"):

@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from envs import CLASSES
+from envs.classes import CLASS_INDEX, PICKUPABLE_TYPES
 from mass_rl.budget import SimStepBudget
 from mass_rl.perception import training
 from mass_rl.perception.images import GroundTruthImages, ImageSetConfig, collect_ground_truth_images
@@ -26,26 +27,34 @@ TINY = {
     "train_images": {"images": 10, "width": 24, "height": 24, "shard_size": 4, "views_per_task": 4},
     "val_images": {"images": 4, "width": 24, "height": 24, "shard_size": 4, "views_per_task": 4},
     "widths": [4, 4, 4, 4],
-    "epochs": 2,
-    "batch_size": 3,  # 3 batches per 4-image shard: shards and batches do not line up
+    "head_width": 4,
+    "steps": 6,
+    "batch_size": 3,
+    "crop": 16,
+    "object_crop_share": 0.7,
+    "checkpoint_every": 2,
     "lr": 1e-2,
     "weight_decay": 0.0,
 }
 
 
 def test_checkpoint_round_trip_and_segmenter(tmp_path):
-    net = SegmentationNet(widths=(4, 4, 4, 4))
+    net = SegmentationNet(widths=(4, 4, 4, 4), head_width=4)
     save_checkpoint(tmp_path / "s.pt", net, epoch=3)
     loaded, extra = load_checkpoint(tmp_path / "s.pt")
     assert extra["epoch"] == 3 and not loaded.training
     for a, b in zip(net.state_dict().values(), loaded.state_dict().values(), strict=True):
         assert torch.equal(a, b)
     seg = LearnedSegmenter(checkpoint=tmp_path / "s.pt")
-    out = seg(torch.zeros(2, 16, 20, 3, dtype=torch.uint8), torch.ones(2, 16, 20))
+    k = torch.tensor([[10.0, 0, 10], [0, 10, 8], [0, 0, 1]]).expand(2, 3, 3)
+    pose = torch.tensor([0.0, 0, 1.5, 0, 0]).expand(2, 5)
+    out = seg(torch.zeros(2, 16, 20, 3, dtype=torch.uint8), torch.ones(2, 16, 20), k, pose)
     assert out.class_index.shape == (2, 16, 20) and out.class_index.max() < len(CLASSES)
     assert torch.all((out.confidence > 0) & (out.confidence <= 1))
     with pytest.raises(ValueError, match="rgb must be"):
-        seg(torch.zeros(16, 20, 3, dtype=torch.uint8), torch.ones(16, 21))
+        seg(torch.zeros(16, 20, 3, dtype=torch.uint8), torch.ones(16, 21), k[0], pose[0])
+    with pytest.raises(ValueError, match="intrinsics must be"):
+        seg(torch.zeros(16, 20, 3, dtype=torch.uint8), torch.ones(16, 20), k, pose[0])
 
 
 def test_bad_checkpoints_give_clear_errors(tmp_path):
@@ -82,7 +91,7 @@ def test_tiny_training_run_writes_everything_and_resumes(tmp_path):
     for name in ("segmenter.pt", "last.pt", "metrics.json", "MODEL_CARD.md"):
         assert (tmp_path / name).is_file()
     assert 0 <= metrics["miou_all"] <= 1 and len(metrics["threshold_sweep"]) == 6
-    assert json.loads((tmp_path / "metrics.json").read_text())["epochs"] == 2
+    assert json.loads((tmp_path / "metrics.json").read_text())["steps"] == 6
     assert "train.py algo=segmentation" in (tmp_path / "MODEL_CARD.md").read_text()
     again = train_segmentation(TINY, tmp_path, budget=SimStepBudget(100), progress=False)
     assert again["miou_all"] == metrics["miou_all"], "a finished run resumes to the same model"
@@ -90,23 +99,43 @@ def test_tiny_training_run_writes_everything_and_resumes(tmp_path):
 
 def test_a_crash_mid_training_resumes_to_the_uninterrupted_model(tmp_path, monkeypatch):
     full = train_segmentation(TINY, tmp_path / "full", budget=SimStepBudget(100), progress=False)
-    real_epoch = training._train_epoch
+    real_batch = training.CropSampler.batch
 
-    def crash_in_second_epoch(*args, **kwargs):
-        if args[5] == 1:  # the epoch index
+    def crash_at_step_3(self, *, step, size):
+        if step == 3:  # after the checkpoint of step 2, before the one of step 4
             raise KeyboardInterrupt
-        return real_epoch(*args, **kwargs)
+        return real_batch(self, step=step, size=size)
 
-    monkeypatch.setattr(training, "_train_epoch", crash_in_second_epoch)
+    monkeypatch.setattr(training.CropSampler, "batch", crash_at_step_3)
     with pytest.raises(KeyboardInterrupt):
         train_segmentation(TINY, tmp_path / "cut", budget=SimStepBudget(100), progress=False)
-    monkeypatch.setattr(training, "_train_epoch", real_epoch)
+    monkeypatch.setattr(training.CropSampler, "batch", real_batch)
     resumed = train_segmentation(TINY, tmp_path / "cut", budget=SimStepBudget(100), progress=False)
     a, _ = load_checkpoint(tmp_path / "full" / "segmenter.pt")
     b, _ = load_checkpoint(tmp_path / "cut" / "segmenter.pt")
     for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True):
         torch.testing.assert_close(x, y)
     assert resumed["miou_all"] == pytest.approx(full["miou_all"])
+
+
+def test_crops_are_even_aligned_deterministic_and_mostly_on_objects(tmp_path):
+    config = ImageSetConfig(**{**TINY["train_images"], "width": 40, "height": 30})
+    collect_ground_truth_images(tmp_path, config, progress=False)
+    data = GroundTruthImages(tmp_path)
+    sampler = training.CropSampler(data, crop=13, object_share=1.0, seed=0)
+    assert sampler.crop == 12, "odd crops are cut to even, keeping output pixels aligned"
+    inputs, label = sampler.batch(step=5, size=20)
+    assert inputs.shape == (20, 5, 12, 12) and label.shape == (20, 12, 12)
+    again = sampler.batch(step=5, size=20)
+    assert torch.equal(again[1], label) and not torch.equal(
+        sampler.batch(step=6, size=20)[1], label
+    )
+    pickupable = torch.tensor([CLASS_INDEX[t] for t in PICKUPABLE_TYPES])
+    on_object = torch.isin(label.flatten(1), pickupable).any(1).float().mean()
+    with_objects = sum(len(a) > 0 for a in sampler.anchors) / len(sampler.anchors)
+    assert on_object >= 0.9 * with_objects > 0
+    with pytest.raises(ValueError, match="object_crop_share"):
+        training.CropSampler(data, crop=12, object_share=1.5, seed=0)
 
 
 def test_class_weights_favour_rare_classes(tmp_path):

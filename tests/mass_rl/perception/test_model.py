@@ -2,22 +2,44 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 import torch
 
-from mass_rl.perception.model import DEPTH_SCALE, SegmentationNet
+from mass_rl.mapping import world_points
+from mass_rl.perception.model import DEPTH_SCALE, HEIGHT_SCALE, SegmentationNet, pixel_heights
 
 
-def test_logits_at_the_input_resolution_for_odd_sizes():
+def test_half_resolution_logits_and_full_resolution_predictions_for_odd_sizes():
     net = SegmentationNet(num_classes=7).eval()
-    x = net.prepare(torch.zeros(3, 37, 50, 3, dtype=torch.uint8), torch.ones(3, 37, 50))
-    assert net(x).shape == (3, 7, 37, 50)
+    ones = torch.ones(3, 37, 50)
+    x = net.prepare(torch.zeros(3, 37, 50, 3, dtype=torch.uint8), ones, ones)
+    logits = net(x)
+    assert logits.shape == (3, 7, 19, 25)
+    label = torch.arange(37 * 50).reshape(1, 37, 50)
+    assert net.targets(label).shape == (1, 19, 25) and net.targets(label)[0, 1, 1] == 2 * 50 + 2
+    confidence, index = net.predict(x)
+    assert index.shape == confidence.shape == (3, 37, 50)
+    half = logits.argmax(1)
+    assert torch.equal(index[:, ::2, ::2], half) and torch.equal(index[:, 1::2, 1::2], half[:, :18])
 
 
 def test_prepare_scales_colour_and_depth():
     rgb = torch.full((1, 2, 2, 3), 255, dtype=torch.uint8)
-    x = SegmentationNet.prepare(rgb, torch.full((1, 2, 2), DEPTH_SCALE))
-    assert x.shape == (1, 4, 2, 2) and torch.all(x == 1)
+    x = SegmentationNet.prepare(
+        rgb, torch.full((1, 2, 2), DEPTH_SCALE), torch.full((1, 2, 2), HEIGHT_SCALE)
+    )
+    assert x.shape == (1, 5, 2, 2) and torch.all(x == 1)
+
+
+def test_pixel_heights_agree_with_the_map_back_projection():
+    k = torch.tensor([[100.0, 0, 50], [0, 100, 40], [0, 0, 1]])
+    pose = torch.tensor([0.3, -0.2, 0.9, 0.7, math.radians(30)])
+    depth = torch.rand(80, 100, generator=torch.Generator().manual_seed(0)) * 3 + 0.5
+    points, _ = world_points(depth, k, pose)
+    heights = pixel_heights(depth[None], k[None], pose[None])[0]
+    torch.testing.assert_close(heights.flatten(), points[2], atol=1e-5, rtol=0)
 
 
 def test_a_few_steps_fit_a_two_class_image():
@@ -26,11 +48,11 @@ def test_a_few_steps_fit_a_two_class_image():
     depth = torch.ones(4, 32, 32)
     depth[:, :, 16:] = 3.0  # the right half is farther: class 1
     label = (depth > 2).long()
-    x = net.prepare(torch.zeros(4, 32, 32, 3, dtype=torch.uint8), depth)
+    x = net.prepare(torch.zeros(4, 32, 32, 3, dtype=torch.uint8), depth, torch.ones_like(depth))
     optimizer = torch.optim.Adam(net.parameters(), lr=1e-2)
     losses = []
     for _ in range(30):
-        loss = torch.nn.functional.cross_entropy(net(x), label)
+        loss = torch.nn.functional.cross_entropy(net(x), net.targets(label))
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
@@ -41,3 +63,5 @@ def test_a_few_steps_fit_a_two_class_image():
 def test_bad_widths():
     with pytest.raises(ValueError, match="widths"):
         SegmentationNet(widths=(8, 8))
+    with pytest.raises(ValueError, match="head_width"):
+        SegmentationNet(head_width=0)

@@ -10,7 +10,14 @@ from torchrl.envs import Compose, SerialEnv, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
 from envs import CLASSES, RearrangeEnv, TaskKey
-from mass_rl.perception import GroundTruthSegmenter, SegmentationTransform, Segmenter
+from mass_rl.perception import (
+    GroundTruthSegmenter,
+    LearnedSegmenter,
+    SegmentationTransform,
+    Segmenter,
+)
+from mass_rl.perception.learned import save_checkpoint
+from mass_rl.perception.model import SegmentationNet
 from mass_rl.transforms import SemanticMapTransform
 
 RES = 24
@@ -61,3 +68,20 @@ def test_only_segmenters_are_accepted():
     with pytest.raises(TypeError, match="Segmenter"):
         SegmentationTransform(lambda rgb: rgb)
     assert issubclass(GroundTruthSegmenter, Segmenter)
+
+
+def test_a_learned_segmenter_runs_in_the_transform_batched(tmp_path):
+    save_checkpoint(tmp_path / "s.pt", SegmentationNet(widths=(4, 4, 4, 4), head_width=4))
+    segmenter = LearnedSegmenter(checkpoint=tmp_path / "s.pt")
+    assert segmenter.in_keys == ("rgb", "depth", "intrinsics", "pose")
+    env = TransformedEnv(
+        SerialEnv(2, make_env), SegmentationTransform(segmenter, class_index_key="seg")
+    )
+    try:
+        check_env_specs(env, seed=0)
+        td = env.rollout(2)
+        assert td["seg"].shape == (2, 2, RES, RES)
+        assert 0 <= int(td["seg"].min()) and int(td["seg"].max()) < len(CLASSES)
+        assert torch.all((td["class_confidence"] > 0) & (td["class_confidence"] <= 1))
+    finally:
+        env.close()

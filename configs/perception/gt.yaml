@@ -1,0 +1,2 @@
+# Ground-truth segmentation (the "GT Segmentation" ablation; privileged).
+name: gt

@@ -1,0 +1,232 @@
+"""MassAgent: the method end to end (paper, Section 3, Algorithm 1).
+
+Each step the agent segments the observation, fuses it into the current
+phase's :class:`~mass_rl.mapping.SemanticVoxelMap` and refreshes the
+traversability it plans on. Its plan, one generator that yields action
+names:
+
+1. walkthrough: explore with the search policy (a navigation goal at a time,
+   a look around at each), building map m0; then ``done``;
+2. unshuffle: explore again, building m1;
+3. compare m0 and m1 (:class:`~mass_rl.rearrange.MapDisagreementDetector`);
+4. put each disagreement back (:class:`~mass_rl.rearrange.RearrangementPolicy`);
+   then ``done``.
+
+The agent reads observations only (``rgb``, ``depth``, ``intrinsics``,
+``pose``, ``phase``, ``held``, ``action_success``); a ground-truth segmenter
+or an oracle search policy, the privileged ablations, bring their own inputs.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator, Mapping, Sequence
+from typing import Any
+
+import numpy as np
+import torch
+from tensordict.utils import NestedKey
+
+from envs.classes import CLASS_INDEX, PICKUPABLE_TYPES
+from envs.sim.actions import action_index
+from mass_rl.mapping import SemanticVoxelMap
+from mass_rl.navigation import LatticePlanner, LatticePose, PathFollower, Traversability
+from mass_rl.perception import Segmenter
+from mass_rl.rearrange import (
+    DisagreementScorer,
+    GroundTruthChange,
+    GroundTruthOpenable,
+    MapDisagreementDetector,
+    RearrangementPolicy,
+)
+from mass_rl.search import SearchPolicy
+
+__all__ = ["MassAgent"]
+
+PICKUPABLE = [CLASS_INDEX[t] for t in PICKUPABLE_TYPES]
+LOOK_AROUND = ("rotate_left",) * 3  # at each goal: the other three headings
+FIXED = ("placed", "toggled")
+
+
+class MassAgent:
+    """Explore and map both phases, compare the maps, put things back.
+
+    Args:
+        segmenter: keyword-only; per-pixel classes (e.g.
+            :class:`~mass_rl.perception.LearnedSegmenter`, or
+            :class:`~mass_rl.perception.GroundTruthSegmenter` for the "GT
+            Segmentation" ablation).
+        search: keyword-only; chooses the exploration goals; its budget sets
+            the goals per phase.
+        detector: keyword-only; compares the maps (default
+            :class:`~mass_rl.rearrange.MapDisagreementDetector`).
+        explore_steps: keyword-only; steps each phase may spend exploring
+            (walkthrough, unshuffle); the unshuffle's rest goes to rearranging.
+        max_attempts: keyword-only; pickups tried per object.
+        seed: keyword-only; the episode's seed (the search policy's choices).
+        map_options: keyword-only; options of both phases' maps.
+        ground_truth: keyword-only; the episode's true changes
+            ``(moved, opened)``, used only to score the detected
+            disagreements in :meth:`episode_record`, never to act.
+
+    Examples:
+        >>> from envs import RearrangeSim, split_tasks
+        >>> from mass_rl.perception import GroundTruthSegmenter
+        >>> from mass_rl.search import make_search_policy
+        >>> sim = RearrangeSim(width=32, height=32, privileged=True)
+        >>> obs = sim.reset(split_tasks("val")[0].make())
+        >>> agent = MassAgent(segmenter=GroundTruthSegmenter(),
+        ...                   search=make_search_policy("frontier"))
+        >>> agent.reset(obs)
+        >>> 0 <= agent.act(obs) < len(sim.action_names)
+        True
+        >>> sim.close()
+    """
+
+    def __init__(
+        self,
+        *,
+        segmenter: Segmenter,
+        search: SearchPolicy,
+        detector: MapDisagreementDetector | None = None,
+        explore_steps: tuple[int, int] = (240, 250),
+        max_attempts: int = 2,
+        seed: int = 0,
+        map_options: Mapping[str, Any] | None = None,
+        ground_truth: tuple[Sequence[GroundTruthChange], Sequence[GroundTruthOpenable]]
+        | None = None,
+    ):
+        if not isinstance(segmenter, Segmenter):
+            raise TypeError(f"segmenter must be a Segmenter, got {type(segmenter).__name__}")
+        if not isinstance(search, SearchPolicy):
+            raise TypeError(f"search must be a SearchPolicy, got {type(search).__name__}")
+        if len(explore_steps) != 2 or min(explore_steps) < 0:
+            raise ValueError(f"explore_steps must be two step counts >= 0, got {explore_steps!r}")
+        self.segmenter = segmenter
+        self.search = search
+        self.detector = MapDisagreementDetector() if detector is None else detector
+        self.explore_steps = tuple(int(s) for s in explore_steps)
+        self.seed = int(seed)
+        self.map_options = dict(map_options or {})
+        self.ground_truth = ground_truth
+        self.traversability = Traversability()
+        self.follower = PathFollower(LatticePlanner(self.traversability))
+        self.rearranger = RearrangementPolicy(self.follower, max_attempts=max_attempts)
+
+    # -- the agent protocol of mass_rl.evaluation.runner -----------------------------------------
+    def reset(self, obs: Mapping) -> None:
+        """Start an episode: fresh maps, traversability, search budget and plan."""
+        del obs
+        self.maps = [SemanticVoxelMap(**self.map_options) for _ in range(2)]
+        self.traversability.reset()
+        self.follower.reset()
+        self.search.reset(seed=self.seed)
+        self.detection = None
+        self.steps = [0, 0]
+        self._phase = 0
+        self._obs: Mapping | None = None
+        self._plan = self._episode()
+        self._started = False
+
+    def act(self, obs: Mapping) -> int:
+        """Observe ``obs`` (segment, map, traversability) and return the next action index."""
+        phase = int(np.asarray(obs["phase"]).reshape(()))
+        if phase != self._phase:  # the walkthrough ended: plan on the unshuffle's own map
+            self._phase = phase
+            self.traversability.reset()
+            self.follower.reset()
+        self._observe(obs, phase)
+        self._obs = obs
+        self.rearranger.observe(obs)
+        name = self._plan.send(obs) if self._started else next(self._plan)
+        self._started = True
+        self.steps[phase] += 1
+        return action_index(name)
+
+    def episode_record(self) -> dict:
+        """What the agent found and did: disagreements, outcomes, and their scores.
+
+        Returns:
+            ``disagreements`` (count), ``fixes`` (one dict per disagreement:
+            kind, class, current, goal, status, attempts),
+            ``failure_rearrange`` (1 if a fix failed) and ``failure_out_of_time``
+            (1 if the episode ended before every fix was tried). With
+            ``ground_truth``, also ``disagreement_precision``,
+            ``disagreement_recall``, ``disagreement_per_class`` and the paper's
+            other failure reasons (Appendix G): ``failure_wrongly_flagged``
+            (precision < 1) and ``failure_missed`` (recall < 1).
+        """
+        found = () if self.detection is None else self.detection.disagreements
+        outcomes = self.rearranger.outcomes
+        record: dict[str, Any] = {
+            "disagreements": len(found),
+            "fixes": [outcome.to_dict() for outcome in outcomes],
+            "failure_rearrange": int(any(o.status not in FIXED for o in outcomes)),
+            "failure_out_of_time": int(self.detection is None or len(outcomes) < len(found)),
+        }
+        if self.ground_truth is not None:
+            score = DisagreementScorer()(found, *self.ground_truth)
+            record.update(
+                disagreement_precision=score["precision"],
+                disagreement_recall=score["recall"],
+                disagreement_per_class=score["per_class"],
+                failure_wrongly_flagged=int(score["false_positives"] > 0),
+                failure_missed=int(score["false_negatives"] > 0),
+            )
+        return record
+
+    # -- per step --------------------------------------------------------------------------------
+    def _observe(self, obs: Mapping, phase: int) -> None:
+        inputs = [torch.as_tensor(_lookup(obs, key)) for key in self.segmenter.in_keys]
+        seg = self.segmenter(*inputs)
+        vmap = self.maps[phase]
+        vmap.update(
+            torch.as_tensor(obs["depth"]),
+            torch.as_tensor(obs["intrinsics"]),
+            torch.as_tensor(obs["pose"]),
+            class_index=seg.class_index,
+            confidence=seg.confidence,
+            rgb=torch.as_tensor(obs["rgb"]),
+        )
+        self.traversability.update(
+            vmap.obstacles(ignore_classes=PICKUPABLE), seen=vmap.seen_columns()
+        )
+
+    # -- the plan ----------------------------------------------------------------------------------
+    def _episode(self) -> Generator[str, Mapping, None]:
+        yield from self._explore(0)
+        yield "done"  # ends the walkthrough
+        yield from self._explore(1)
+        self.detection = self.detector(self.maps[0], self.maps[1])
+        self.rearranger.observe(self._obs)
+        yield from self.rearranger.run(self.detection.disagreements)
+        while True:
+            yield "done"
+
+    def _explore(self, phase: int) -> Generator[str, Mapping, None]:
+        cap = self.explore_steps[phase]
+        while self.steps[phase] < cap:
+            pose = LatticePose.from_pose(self._obs["pose"], self.traversability.lattice)
+            goals = self.search.next_goals(
+                vmap=self.maps[phase], traversability=self.traversability, pose=pose, phase=phase
+            )
+            if not goals:
+                return
+            self.follower.set_goals(goals)
+            while (action := self.follower.act(self._obs)) is not None:
+                if self.steps[phase] >= cap:
+                    self.follower.reset()  # its last move's outcome is not read: forget it
+                    return
+                yield action
+            for action in LOOK_AROUND:
+                if self.steps[phase] >= cap:
+                    return
+                yield action
+
+
+def _lookup(obs: Mapping, key: NestedKey):
+    """``obs[key]`` for a plain or nested (tuple) key of a dict of observations."""
+    if isinstance(key, tuple):
+        for part in key:
+            obs = obs[part]
+        return obs
+    return obs[key]

@@ -1,0 +1,288 @@
+"""Which lattice cells the agent may stand on, and which moves between them are known to fail.
+
+How a cell is read from the map: the simulator deems a position free when
+a disk of ``AGENT_RADIUS`` around it touches no furniture footprint
+(``envs.scenes.layout.free_floor``); here a cell is blocked when the
+*centre* of an obstacle voxel lies strictly inside that disk around the
+cell's point. The point is a voxel corner (see
+:mod:`~mass_rl.navigation.lattice`), so the 0.2 m disk holds the centres of
+the 8 x 8 voxels around it less the four corner ones. A voxel centre is the
+map's best estimate of where its surface lies (off by at most half a voxel
+either way). Taking whole voxels as solid instead would be conservative and
+close every gap with less than a voxel to spare; on three mapped rooms the
+centre rule matched the simulator's free cells on 754, 613 and 317 of 768,
+621 and 360 cells, against 752, 610 and 314. The remaining errors are
+mostly pickupables lying on the floor (the simulator lets the agent walk
+through them; the map counts them as obstacles) and spots the mapping walk
+never saw. An optimistic error costs one failed move, which then blocks the
+edge.
+
+Obstacles come from a bool grid at voxel resolution, e.g.
+``SemanticVoxelMap.obstacles()``: voxels in a height band from just above
+the floor to above the camera. Space never seen holds no voxel and is free
+(optimistic); it is corrected as the map fills in. Two kinds of evidence
+from acting override the map: a failed move blocks that lattice edge (both
+ways) until :meth:`Traversability.reset`, and a cell the agent has stood on
+is free.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import torch
+from scipy.sparse import coo_matrix, csr_matrix
+
+from envs.scenes.layout import AGENT_RADIUS, GRID_STEP
+from mass_rl.mapping import VoxelGrid
+from mass_rl.navigation.lattice import Cell, Lattice
+
+__all__ = ["Traversability"]
+
+
+class Traversability:
+    """The free lattice cells and traversable edges, from obstacles and failed moves.
+
+    :attr:`version` increases whenever the free cells or the blocked edges
+    change, so a planner can cache its searches until it does.
+
+    Args:
+        grid: keyword-only; the voxel grid of the obstacle grids (default :class:`VoxelGrid`);
+            its x-y corner must be a whole number of voxels from the start
+            and the lattice step a whole number of voxels.
+        radius: keyword-only; the agent's radius, metres.
+        step: keyword-only; the lattice spacing, metres.
+
+    Raises:
+        ValueError: for a non-positive radius, or a grid the lattice does not align with.
+
+    Examples:
+        >>> trav = Traversability()
+        >>> obstacles = torch.zeros(320, 320, dtype=torch.bool)
+        >>> obstacles[164, 160] = True  # a voxel centred 0.225 m ahead of the start
+        >>> trav.update(obstacles)
+        True
+        >>> trav.is_free((0, 0)), trav.is_free((1, 0))
+        (True, False)
+        >>> trav.mark_blocked((0, 0), (0, 1))
+        >>> trav.graph().nnz  # 2 * 64 * 63 undirected edges, less 4 at (1, 0) and the blocked one
+        8059
+    """
+
+    def __init__(
+        self,
+        *,
+        grid: VoxelGrid | None = None,
+        radius: float = AGENT_RADIUS,
+        step: float = GRID_STEP,
+    ):
+        self.grid = grid if grid is not None else VoxelGrid()
+        if not (math.isfinite(radius) and radius > 0):
+            raise ValueError(f"radius must be a positive number of metres, got {radius!r}")
+        self.lattice = Lattice.covering(self.grid, step=step)
+        self.radius = float(radius)
+        voxel = self.grid.voxel_size
+        stride, corner = step / voxel, [-lo / voxel for lo in self.grid.lower[:2]]
+        if not all(abs(n - round(n)) < 1e-6 for n in (stride, *corner)):
+            raise ValueError(
+                f"the lattice must sit on voxel corners: step={step} and the grid's x-y corner"
+                f" {self.grid.lower[:2]} must be whole multiples of voxel_size={voxel}"
+            )
+        # The voxel corner index of each lattice row and column.
+        self._rows, self._cols = (
+            round(corner[axis]) + round(stride) * (np.arange(n) - self.lattice.origin[axis])
+            for axis, n in enumerate(self.lattice.shape)
+        )
+        self._footprint = _disk_footprint(radius / voxel)
+        self._stride = round(stride)
+        self.version = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the obstacles, the blocked edges and the visited cells (a new episode)."""
+        shape = self.lattice.shape
+        self._obstacles = np.zeros(self.grid.shape[:2], dtype=bool)
+        self._map_blocked = np.zeros(shape, dtype=bool)
+        self._visited = np.zeros(shape, dtype=bool)
+        self._seen = np.zeros(shape, dtype=bool)
+        # Edge (a, b)-(a + 1, b) is _blocked_u[a, b]; edge (a, b)-(a, b + 1) is _blocked_v[a, b].
+        self._blocked_u = np.zeros((shape[0] - 1, shape[1]), dtype=bool)
+        self._blocked_v = np.zeros((shape[0], shape[1] - 1), dtype=bool)
+        self._free = np.ones(shape, dtype=bool)
+        self._graph: csr_matrix | None = None
+        self.version += 1
+
+    # -- evidence --------------------------------------------------------------------------------
+    def update(
+        self, obstacles: torch.Tensor | np.ndarray, *, seen: torch.Tensor | np.ndarray | None = None
+    ) -> bool:
+        """Take a new obstacle grid (it replaces the previous one).
+
+        Args:
+            obstacles: bool ``(X, Y)`` of the grid's x-y shape, True where a
+                voxel column holds an obstacle (``SemanticVoxelMap.obstacles()``).
+            seen: keyword-only; bool ``(X, Y)``, True where a column holds any
+                observed voxel, floor included (``obstacles()`` over the whole
+                height); cells with a seen column in their disk are
+                :meth:`is_seen`. ``None`` keeps the previous one.
+
+        Returns:
+            Whether the free cells changed.
+
+        Raises:
+            ValueError: for a grid of the wrong shape.
+        """
+        grid = self._checked(obstacles, "obstacles")
+        if seen is not None:
+            self._seen = self._in_disk(self._checked(seen, "seen"))
+        if np.array_equal(grid, self._obstacles):
+            return False
+        self._obstacles = grid
+        self._map_blocked = self._in_disk(grid)
+        return self._refresh()
+
+    def mark_blocked(self, cell: Cell, neighbour: Cell) -> None:
+        """Record that the move between two neighbouring cells failed (blocks both ways).
+
+        Raises:
+            ValueError: if the cells are not 4-neighbours on the lattice.
+        """
+        edges, at = self._edge(cell, neighbour)
+        if not edges[at]:
+            edges[at] = True
+            self._changed()
+
+    def mark_visited(self, cell: Cell) -> None:
+        """Record that the agent stood on ``cell``: it is free whatever the map says.
+
+        Raises:
+            ValueError: if ``cell`` is off the lattice.
+        """
+        at = self._index(cell)
+        if not self._visited[at]:
+            self._visited[at] = True
+            self._refresh()
+
+    # -- queries ---------------------------------------------------------------------------------
+    @property
+    def free(self) -> np.ndarray:
+        """Read-only bool ``lattice.shape``: the cells the agent may stand on."""
+        view = self._free.view()
+        view.flags.writeable = False
+        return view
+
+    @property
+    def seen(self) -> np.ndarray:
+        """Read-only bool ``lattice.shape``: the cells :meth:`is_seen` is True for."""
+        view = self._seen.view()
+        view.flags.writeable = False
+        return view
+
+    def is_free(self, cell: Cell) -> bool:
+        """Whether the agent may stand on ``cell`` (False off the lattice)."""
+        return self.lattice.contains(cell) and bool(self._free[self.lattice.index(cell)])
+
+    def is_seen(self, cell: Cell) -> bool:
+        """Whether the map has seen anything (floor or obstacle) in ``cell``'s disk."""
+        return self.lattice.contains(cell) and bool(self._seen[self.lattice.index(cell)])
+
+    def is_blocked(self, cell: Cell, neighbour: Cell) -> bool:
+        """Whether a failed move blocked the edge between two 4-neighbouring cells.
+
+        Raises:
+            ValueError: if the cells are not 4-neighbours on the lattice.
+        """
+        edges, at = self._edge(cell, neighbour)
+        return bool(edges[at])
+
+    def graph(self) -> csr_matrix:
+        """The 4-connected graph of traversable moves: unit edges between free cells.
+
+        Returns:
+            ``(N, N)`` sparse matrix over :meth:`Lattice.node` numbers, each
+            undirected edge stored once (search it with ``directed=False``);
+            rebuilt only after a change.
+        """
+        if self._graph is None:
+            self._graph = self._build_graph()
+        return self._graph
+
+    # -- internals -------------------------------------------------------------------------------
+    def _index(self, cell: Cell) -> tuple[int, int]:
+        self.lattice.node(cell)  # validates
+        return self.lattice.index(cell)
+
+    def _checked(self, grid: torch.Tensor | np.ndarray, name: str) -> np.ndarray:
+        grid = _as_numpy(grid)
+        if grid.shape != self._obstacles.shape:
+            raise ValueError(
+                f"{name} must have the voxel grid's x-y shape {self._obstacles.shape}"
+                f" (SemanticVoxelMap.obstacles() with cell_size=None), got {grid.shape}"
+            )
+        return grid
+
+    def _in_disk(self, grid: np.ndarray) -> np.ndarray:
+        """Per cell: whether any True column of ``grid`` has its centre in the cell's disk."""
+        # Only the lattice points are read, so instead of correlating the whole grid with
+        # the footprint, OR one strided view of the grid per footprint offset: each is
+        # the grid read at every lattice point shifted by that offset (~50 views of
+        # 64 x 64, ~20x less work than the full correlation).
+        half = len(self._footprint) // 2
+        padded = np.pad(grid, half)
+        (r0, c0), (nr, nc) = (self._rows[0] + half, self._cols[0] + half), self.lattice.shape
+        stride = self._stride
+        hits = np.zeros(self.lattice.shape, dtype=bool)
+        for dr, dc in np.argwhere(self._footprint) - half:
+            rows = slice(r0 + dr, r0 + dr + stride * (nr - 1) + 1, stride)
+            hits |= padded[rows, c0 + dc : c0 + dc + stride * (nc - 1) + 1 : stride]
+        return hits
+
+    def _edge(self, cell: Cell, neighbour: Cell) -> tuple[np.ndarray, tuple[int, int]]:
+        """The blocked-edge array and index of the edge between two 4-neighbours."""
+        (a0, b0), (a1, b1) = self._index(cell), self._index(neighbour)
+        if abs(a1 - a0) + abs(b1 - b0) != 1:
+            raise ValueError(f"cells {tuple(cell)} and {tuple(neighbour)} are not 4-neighbours")
+        if a0 != a1:
+            return self._blocked_u, (min(a0, a1), b0)
+        return self._blocked_v, (a0, min(b0, b1))
+
+    def _refresh(self) -> bool:
+        """Recompute the free cells; bump the version if they changed."""
+        free = ~self._map_blocked | self._visited
+        if np.array_equal(free, self._free):
+            return False
+        self._free = free
+        self._changed()
+        return True
+
+    def _changed(self) -> None:
+        self._graph = None
+        self.version += 1
+
+    def _build_graph(self) -> csr_matrix:
+        free, nodes = self._free, np.arange(self.lattice.num_nodes).reshape(self.lattice.shape)
+        along_u = free[:-1] & free[1:] & ~self._blocked_u
+        along_v = free[:, :-1] & free[:, 1:] & ~self._blocked_v
+        tails = np.concatenate([nodes[:-1][along_u], nodes[:, :-1][along_v]])
+        heads = np.concatenate([nodes[1:][along_u], nodes[:, 1:][along_v]])
+        n = self.lattice.num_nodes
+        return coo_matrix((np.ones(len(tails)), (tails, heads)), shape=(n, n)).tocsr()
+
+
+def _disk_footprint(radius: float) -> np.ndarray:
+    """Bool ``(2M, 2M)``: voxels at offsets ``[-M, M)`` from a corner, centre within ``radius``.
+
+    Args:
+        radius: in voxel edges.
+    """
+    half = math.ceil(radius + 0.5)
+    centres = np.abs(np.arange(-half, half) + 0.5)  # corner to voxel centre, per axis
+    return centres[:, None] ** 2 + centres[None, :] ** 2 < radius**2
+
+
+def _as_numpy(obstacles: torch.Tensor | np.ndarray) -> np.ndarray:
+    if isinstance(obstacles, torch.Tensor):
+        obstacles = obstacles.detach().cpu().numpy()
+    # A copy: the caller may reuse its array, and the next update compares against this one.
+    return np.array(obstacles, dtype=bool, order="C", copy=True)

@@ -1,0 +1,181 @@
+"""The rearrangement policy: put back what the map comparison flagged (paper, Algorithm 1, end).
+
+For each disagreement, in an order that avoids conflicts, the policy walks
+to a pose that sees the object within reach, picks it up and checks that it
+is held, walks to a pose that sees its goal within reach, drops it with snap
+and checks the result; an openable is reached and toggled once. Failed
+pickups are retried from the next viewpoint, a bounded number of times, and
+every disagreement ends with an :class:`RearrangementOutcome`.
+
+The policy is written as generators that yield action names and receive the
+observation each action produced (``yield from`` composes the steps), so a
+whole fix reads top to bottom like the procedure above.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Generator, Mapping, Sequence
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from mass_rl.navigation import PathFollower, viewpoints
+from mass_rl.rearrange.disagreement import Disagreement
+
+__all__ = ["RearrangementOutcome", "RearrangementPolicy", "conflict_free_order"]
+
+Status = Literal[
+    "placed",
+    "drop_failed",
+    "pickup_failed",
+    "object_unreachable",
+    "goal_unreachable",
+    "toggled",
+    "toggle_failed",
+    "out_of_time",
+]
+Actions = Generator[str, Mapping, bool]
+
+
+@dataclass(frozen=True)
+class RearrangementOutcome:
+    """How fixing one disagreement went.
+
+    Args:
+        disagreement: what was to be fixed.
+        status: ``"placed"`` / ``"toggled"`` when the simulator reported
+            success; otherwise the step that failed.
+        attempts: pickups (or toggles) tried.
+    """
+
+    disagreement: Disagreement
+    status: Status
+    attempts: int
+
+    def to_dict(self) -> dict:
+        """JSON-able: the disagreement's summary, the status and the attempts."""
+        return {**self.disagreement.to_dict(), "status": self.status, "attempts": self.attempts}
+
+
+def conflict_free_order(disagreements: Sequence[Disagreement], *, clearance: float = 0.3) -> list:
+    """Moves whose goal another moved object occupies go after that object.
+
+    Openables come last (an open door may block a path that carrying needs).
+    A cycle of occupied goals (two objects swapped) keeps the input order.
+
+    Args:
+        disagreements: the detected disagreements.
+        clearance: keyword-only; a goal within this many metres of another
+            object's current place counts as occupied by it.
+
+    Returns:
+        The disagreements, reordered.
+    """
+    moves = [d for d in disagreements if d.kind == "moved"]
+    order: list[Disagreement] = []
+    waiting = list(moves)
+    while waiting:
+        free = [
+            d
+            for d in waiting
+            if not any(
+                o is not d and np.linalg.norm(d.goal - o.current) < clearance for o in waiting
+            )
+        ]
+        first = free[0] if free else waiting[0]
+        order.append(first)
+        waiting.remove(first)
+    return order + [d for d in disagreements if d.kind != "moved"]
+
+
+class RearrangementPolicy:
+    """Turns disagreements into RoomR actions, checking every result.
+
+    Args:
+        follower: walks the agent to viewpoints (its traversability is kept
+            current by the agent).
+        max_attempts: keyword-only; pickups tried per object, each from the
+            next viewpoint (nearest first).
+        reach: keyword-only; how near the eye goes to an object or goal,
+            metres. RoomR interacts within 1.5 m of the true object; the
+            default 1.2 leaves room for the map's error in where it is.
+
+    Examples:
+        >>> from mass_rl.navigation import LatticePlanner, Traversability
+        >>> policy = RearrangementPolicy(PathFollower(LatticePlanner(Traversability())))
+        >>> policy.observe({"pose": [0.0] * 5, "action_success": True, "held": -1})
+        >>> next(policy.run([]), "finished")
+        'finished'
+    """
+
+    def __init__(self, follower: PathFollower, *, max_attempts: int = 2, reach: float = 1.2):
+        if int(max_attempts) < 1:
+            raise ValueError(f"max_attempts must be >= 1, got {max_attempts!r}")
+        self.follower = follower
+        self.max_attempts = int(max_attempts)
+        self.reach = float(reach)
+        self.outcomes: list[RearrangementOutcome] = []
+        self._obs: Mapping | None = None
+
+    def run(self, disagreements: Sequence[Disagreement]) -> Generator[str, Mapping, None]:
+        """Fix ``disagreements`` in :func:`conflict_free_order`.
+
+        Call :meth:`observe` with the current observation first. The generator
+        yields action names; send it the observation each produced.
+        :attr:`outcomes` gets one result per disagreement as each finishes.
+        """
+        self.outcomes = []
+        for d in conflict_free_order(disagreements):
+            attempts = [0]
+            fix = self._toggle(d, attempts) if d.kind == "openness" else self._move(d, attempts)
+            status = yield from fix
+            self.outcomes.append(RearrangementOutcome(d, status, attempts[0]))
+
+    def observe(self, obs: Mapping) -> None:
+        """Give the policy the observation before its first action."""
+        self._obs = obs
+
+    def _move(self, d: Disagreement, attempts: list[int]) -> Generator[str, Mapping, Status]:
+        tried: set = set()
+        for _ in range(self.max_attempts):
+            if not (yield from self._go_to(d.current, avoid=tried)):
+                return "pickup_failed" if tried else "object_unreachable"
+            tried.add(self.follower.target.cell)
+            attempts[0] += 1
+            obs = yield from self._do(f"pickup_{d.class_name}")
+            if int(np.asarray(obs["held"]).reshape(())) == d.class_index:
+                break
+        else:
+            return "pickup_failed"
+        if not (yield from self._go_to(d.goal)):
+            return "goal_unreachable"
+        obs = yield from self._do("drop_held_object_with_snap")
+        return "placed" if _success(obs) else "drop_failed"
+
+    def _toggle(self, d: Disagreement, attempts: list[int]) -> Generator[str, Mapping, Status]:
+        if not (yield from self._go_to(d.current)):
+            return "object_unreachable"
+        attempts[0] += 1
+        obs = yield from self._do(f"open_by_type_{d.class_name}")
+        return "toggled" if _success(obs) else "toggle_failed"
+
+    def _go_to(self, point: np.ndarray, *, avoid: set = frozenset()) -> Actions:
+        """Walk to the nearest viewpoint of ``point`` on a cell not in ``avoid``; arrived?"""
+        views = viewpoints(np.asarray(point, dtype=float), max_distance=self.reach)
+        views = [v for v in views if v.cell not in avoid]
+        if not views:
+            return False
+        self.follower.set_goals(views)
+        while (action := self.follower.act(self._obs)) is not None:
+            yield from self._do(action)
+        return self.follower.arrived
+
+    def _do(self, action: str) -> Generator[str, Mapping, Mapping]:
+        """Yield one action; the observation it produced."""
+        self._obs = yield action
+        return self._obs
+
+
+def _success(obs: Mapping) -> bool:
+    return bool(np.asarray(obs["action_success"]).reshape(()))

@@ -1,0 +1,48 @@
+"""Semantic search's interface and baselines: where the agent goes next while it explores.
+
+A :class:`SearchPolicy` turns the current phase's map, the traversability
+and the agent's pose into the next navigation goals (cells or viewpoints,
+for :meth:`~mass_rl.navigation.PathFollower.set_goals`), at most
+``goals_per_phase`` times a phase (:class:`SearchBudget`; paper: 5). The
+contract of ``reset`` and ``next_goals`` is in :mod:`~mass_rl.search.policy`.
+Baselines: :class:`RandomSearchPolicy` (uniform over reachable cells),
+:class:`FrontierSearchPolicy` (the nearest frontier) and the privileged
+:class:`OracleSearchPolicy` (the paper's "GT Semantic Search").
+:class:`TopDownCells` maps cells of ``SemanticVoxelMap.top_down`` (and draws
+from a categorical over them, as the learned policy, paper Eq. 2, outputs)
+to lattice cells. :func:`make_search_policy` builds a policy by name.
+
+Examples:
+    >>> from mass_rl.navigation import LatticePose, Traversability
+    >>> policy = make_search_policy("random", goals_per_phase=2)
+    >>> policy.reset(seed=7)
+    >>> trav, pose = Traversability(), LatticePose((0, 0), 0, 1, True)
+    >>> [len(policy.next_goals(vmap=None, traversability=trav, pose=pose, phase=0))
+    ...  for _ in range(3)]
+    [1, 1, 0]
+    >>> policy.budget.remaining(0), policy.budget.remaining(1)
+    (0, 2)
+"""
+
+from __future__ import annotations
+
+from mass_rl.search.budget import PHASES, SearchBudget
+from mass_rl.search.exploration import FrontierSearchPolicy, RandomSearchPolicy
+from mass_rl.search.oracle import OracleSearchPolicy
+from mass_rl.search.policy import Goal, SearchContext, SearchPolicy
+from mass_rl.search.registry import SEARCH_POLICIES, make_search_policy
+from mass_rl.search.top_down import TopDownCells
+
+__all__ = [
+    "PHASES",
+    "SEARCH_POLICIES",
+    "FrontierSearchPolicy",
+    "Goal",
+    "OracleSearchPolicy",
+    "RandomSearchPolicy",
+    "SearchBudget",
+    "SearchContext",
+    "SearchPolicy",
+    "TopDownCells",
+    "make_search_policy",
+]

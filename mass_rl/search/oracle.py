@@ -1,0 +1,146 @@
+"""The "GT Semantic Search" ablation (paper, Table 2): go and look at the true targets.
+
+Privileged, for ablations and expert data only: whoever builds the policy
+passes in the ground-truth places of the objects that must be rearranged,
+in the agent's relative frame, per phase (e.g. their walkthrough places in
+phase 0 and their shuffled places in phase 1). The policy itself reads no
+simulator.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from envs.sim.world import VISIBILITY_DISTANCE
+from mass_rl.navigation import Viewpoint, viewpoints
+from mass_rl.search.budget import PHASES, check_phase
+from mass_rl.search.policy import Goal, SearchContext, SearchPolicy
+
+__all__ = ["OracleSearchPolicy"]
+
+OracleTargets = Mapping[int, Sequence[Sequence[float]]]
+
+
+class OracleSearchPolicy(SearchPolicy):
+    """The viewpoints of the nearest target not yet visited in this phase.
+
+    Each target is a 3D point; its goals are :func:`~mass_rl.navigation.viewpoints`
+    of it. At every call, first every target one of whose viewpoints the
+    agent's pose satisfies is marked visited (the follower has arrived
+    there); then the unvisited target with the shortest path from the agent
+    to any of its viewpoints is chosen. Targets with no reachable viewpoint
+    are passed over; ``[]`` once no target is left to go to.
+
+    Args:
+        targets: keyword-only; ground truth, phase (0 or 1) -> ``(x, y, z)``
+            points in the relative frame; a phase left out has none. Replace
+            them at each episode with :meth:`set_targets`.
+        goals_per_phase: keyword-only; navigation goals per phase (paper: 5).
+        max_distance: keyword-only; how near the eye must come to a target,
+            metres (RoomR's visibility distance, 1.5).
+
+    Raises:
+        ValueError: for a phase other than 0 or 1, a point that is not 3
+            finite numbers, a non-positive ``max_distance`` or a negative
+            ``goals_per_phase``.
+
+    Examples:
+        >>> from mass_rl.navigation import LatticePose, Traversability, viewpoints
+        >>> mug = (1.0, 0.0, 0.8)
+        >>> policy = OracleSearchPolicy(targets={0: [mug]})
+        >>> policy.reset(seed=0)
+        >>> trav, start = Traversability(), LatticePose((0, 0), 0, 1, True)
+        >>> goals = policy.next_goals(vmap=None, traversability=trav, pose=start, phase=0)
+        >>> goals == viewpoints(mug)
+        True
+        >>> there = goals[0]
+        >>> at_mug = LatticePose(there.cell, there.yaw_index, there.pitch_index, there.standing)
+        >>> policy.next_goals(vmap=None, traversability=trav, pose=at_mug, phase=0)
+        []
+    """
+
+    def __init__(
+        self,
+        *,
+        targets: OracleTargets | None = None,
+        goals_per_phase: int = 5,
+        max_distance: float = VISIBILITY_DISTANCE,
+    ):
+        super().__init__(goals_per_phase=goals_per_phase)
+        if not (math.isfinite(max_distance) and max_distance > 0):
+            raise ValueError(
+                f"max_distance must be a positive number of metres, got {max_distance!r}"
+            )
+        self.max_distance = float(max_distance)
+        self.set_targets({} if targets is None else targets)
+
+    def set_targets(self, targets: OracleTargets) -> None:
+        """Replace the ground-truth targets (a new episode) and forget the visits.
+
+        Args:
+            targets: phase (0 or 1) -> ``(x, y, z)`` points in the relative frame.
+
+        Raises:
+            ValueError: for targets that are no mapping, a phase other than 0 or 1, or a
+                point that is not 3 finite numbers.
+        """
+        if not isinstance(targets, Mapping):
+            raise ValueError(
+                "targets must map each phase to its points, e.g. {0: [(x, y, z)], 1: []};"
+                f" got {type(targets).__name__}"
+            )
+        points = {check_phase(phase): _checked_points(ps, phase) for phase, ps in targets.items()}
+        # Viewpoints once per target: they depend on the point only, not on the map.
+        self._views: dict[int, list[list[Viewpoint]]] = {
+            phase: [viewpoints(p, max_distance=self.max_distance) for p in points.get(phase, [])]
+            for phase in PHASES
+        }
+        self._forget_visits()
+
+    def reset(self, *, seed: int) -> None:
+        """Start an episode: as :meth:`SearchPolicy.reset`, and forget the visits (targets stay).
+
+        Raises:
+            ValueError: for a seed that is not an int >= 0.
+        """
+        super().reset(seed=seed)
+        self._forget_visits()
+
+    def propose(self, context: SearchContext) -> list[Goal]:
+        """Mark the targets the pose has reached, then the nearest unvisited one's viewpoints."""
+        views, visited = self._views[context.phase], self._visited[context.phase]
+        visited.update(
+            k for k, target in enumerate(views) if any(v.satisfied_by(context.pose) for v in target)
+        )
+        moves = {
+            k: _moves_to(target, context) for k, target in enumerate(views) if k not in visited
+        }
+        nearest = min(moves, key=moves.get, default=None)  # ties: the first target given
+        if nearest is None or not np.isfinite(moves[nearest]):
+            return []
+        return list(views[nearest])
+
+    def _forget_visits(self) -> None:
+        self._visited: dict[int, set[int]] = {phase: set() for phase in PHASES}
+
+
+def _checked_points(points: Sequence[Sequence[float]], phase) -> np.ndarray:
+    """``(K, 3)`` float64 points (``viewpoints`` checks that they are finite)."""
+    array = np.asarray(points, dtype=np.float64)
+    if array.size == 0:
+        return array.reshape(0, 3)
+    if array.ndim != 2 or array.shape[1] != 3:
+        raise ValueError(
+            f"targets[{phase!r}] must be (x, y, z) points, shape (K, 3); got shape {array.shape}"
+        )
+    return array
+
+
+def _moves_to(target: list[Viewpoint], context: SearchContext) -> float:
+    """Fewest moves from the agent to any of ``target``'s viewpoint cells (``inf`` if none)."""
+    lattice = context.traversability.lattice
+    cells = [view.cell for view in target if lattice.contains(view.cell)]
+    return min((float(context.distances[lattice.index(c)]) for c in cells), default=np.inf)
