@@ -5,6 +5,10 @@ Usage::
     python evaluate.py agent=expert split=val episodes=100 output_dir=outputs/eval/expert_val
     python evaluate.py agent=mass perception=gt search=oracle split=val episodes=100
 
+With ``figures=true``, agents with maps (``agent=mass``) also get a picture per
+episode in ``output_dir/figures/``: both maps, the matched instances and the
+disagreements as arrows.
+
 ``agent=mass`` (:class:`mass_rl.agent.MassAgent`) takes its segmenter from
 the ``perception`` group (``gt``: ground truth, privileged; ``learned``: the
 shipped checkpoint) and its exploration from the ``search`` group
@@ -112,6 +116,7 @@ def _build_mass(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
     from mass_rl.agent import MassAgent
     from mass_rl.evaluation.ground_truth import ground_truth_changes, ground_truth_openables
     from mass_rl.perception import GroundTruthSegmenter
+    from mass_rl.rearrange import InstanceExtractor, MapDisagreementDetector
     from mass_rl.search import make_search_policy
 
     moved, opened = ground_truth_changes(task), ground_truth_openables(task)
@@ -129,12 +134,18 @@ def _build_mass(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
         if perception.name == "gt"
         else _learned_segmenter(str(perception.checkpoint))
     )
+    extractor = InstanceExtractor(
+        threshold=float(agent_cfg.instance_threshold),
+        min_voxels=int(agent_cfg.perception.min_instance_voxels),
+    )
     return MassAgent(
         segmenter=segmenter,
         search=make_search_policy(name, **search),
+        detector=MapDisagreementDetector(extractor=extractor),
         explore_steps=tuple(agent_cfg.explore_steps),
         max_attempts=int(agent_cfg.max_attempts),
         seed=episode_seed(agent_cfg.seed, key.id),
+        map_options={"detection_threshold": float(perception.detection_threshold)},
         ground_truth=(moved, opened),
     )
 
@@ -313,8 +324,19 @@ def run(
         privileged=spec.needs_privileged(cfg.agent),
     )
 
+    built: dict[str, Any] = {}
+
     def agent_factory(sim: Any, task: Any, *, key: Any) -> Any:
-        return spec.build(sim, task, key, cfg.agent)
+        built["agent"] = spec.build(sim, task, key, cfg.agent)
+        return built["agent"]
+
+    def on_record(record: dict) -> None:
+        write_summary()
+        if cfg.get("figures") and hasattr(built.get("agent"), "maps"):
+            from mass_rl.evaluation.show_agent import save_agent_figure
+
+            name = record["id"].replace("/", "_")
+            save_agent_figure(built["agent"], out / "figures" / f"{name}.png", title=record["id"])
 
     try:
         evaluate(
@@ -325,7 +347,7 @@ def run(
             agent_config=agent_config,
             progress=progress,
             extra_fields={"env": env_config},
-            on_record=write_summary,
+            on_record=on_record,
             # A safety net against a simulator that never ends an episode.
             step_limit=2 * (wt + un) + 16,
         )

@@ -3,9 +3,9 @@
 Prints JSON lines ``{"bench": "perception", "name", "value", "unit", ...}``:
 
 - ``infer_ms_per_frame``: :class:`mass_rl.perception.LearnedSegmenter` on one
-  224x224 RGB-D frame (``torch.set_num_threads(1)``, inference mode): input
-  preparation, the network, softmax, argmax and the class index and
-  confidence at full resolution, i.e. what the segmentation Transform pays;
+  224x224 RGB-D frame (``torch.set_num_threads(1)``, inference mode): pixel
+  heights, input preparation, the network, softmax, argmax and the class index
+  and confidence at full resolution, i.e. what the segmentation Transform pays;
 - ``render_ms_per_frame``: one render of the same frames' poses by the
   simulator (``World.render``: RGB, depth and segmentation, TinyRenderer);
 - ``infer_over_render``: their ratio (goal <= 1).
@@ -70,14 +70,16 @@ def _render_seconds(sim: RearrangeSim, views: list[tuple]) -> tuple[float, list]
         start = time.perf_counter()
         rgb, depth, _ = sim.world.render(pose)
         spent += time.perf_counter() - start
-        frames.append((torch.from_numpy(rgb), torch.from_numpy(depth)))
+        camera = torch.tensor([*pose.eye(), pose.yaw, pose.pitch], dtype=torch.float32)
+        k = torch.from_numpy(sim.camera.intrinsics()).float()
+        frames.append((torch.from_numpy(rgb), torch.from_numpy(depth), k, camera))
     return spent / len(views), frames
 
 
 def _infer_seconds(segmenter: LearnedSegmenter, frames: list) -> float:
     start = time.perf_counter()
-    for rgb, depth in frames:
-        segmenter(rgb, depth)
+    for frame in frames:
+        segmenter(*frame)
     return (time.perf_counter() - start) / len(frames)
 
 

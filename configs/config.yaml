@@ -12,6 +12,8 @@ defaults:
 split: val
 # Run the first N episodes of the split, in its canonical order.
 episodes: 100
+# Draw each episode of agent=mass into output_dir/figures/ (maps, instances, disagreements).
+figures: false
 # torch threads per op (1: agents run many small ops, more threads only thrash).
 threads: 1
 # Global seed; agents with randomness derive their per-episode seeds from it.

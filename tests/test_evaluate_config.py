@@ -279,10 +279,12 @@ def test_mass_agent_evaluates_and_records_what_it_found(tmp_path):
             "episodes=1",
             "env.width=48",
             "env.height=48",
+            "figures=true",
             f"output_dir={tmp_path}",
         ]
     )
     summary = run(cfg, progress=False)
+    assert [p.name for p in (tmp_path / "figures").iterdir()] == ["val_bedroom_2_24.png"]
     assert summary["episodes"] == 1
     for name in ("disagreements", "disagreement_recall", "failure_missed", "prop_fixed_strict"):
         assert name in summary["metrics"]

@@ -7,5 +7,8 @@ search: ${search}
 # Steps each phase may spend exploring (walkthrough, unshuffle); the rest of the
 # unshuffle's 500 goes to rearranging.
 explore_steps: [240, 250]
-# Pickups tried per object, each from another viewpoint.
+# Pickups (and drops) tried per object, each from another viewpoint.
 max_attempts: 2
+# Map comparison: a voxel counts for a class above this probability (the smallest
+# 3D component that is an instance depends on the segmenter: perception.min_instance_voxels).
+instance_threshold: 0.25

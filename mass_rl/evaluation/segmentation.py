@@ -12,7 +12,7 @@ checkpoint on them and prints JSON lines: ``miou_all``, ``miou_pickupable``,
 line per confidence threshold (precision and recall of the pixels kept). The
 same lines go to ``out/metrics.jsonl``; ``out/segmentation.png`` shows RGB,
 ground truth, prediction and the prediction kept at the detection threshold
-for the first ``show`` images.
+for the ``show`` views with the most non-structure pixels.
 """
 
 from __future__ import annotations
@@ -39,6 +39,8 @@ DEFAULTS = {
     "checkpoint": "checkpoints/segmenter.pt",
     "split": "val",
     "images": 500,
+    "width": 224,
+    "height": 224,
     "seed": 1000,
     "object_view_share": 0.5,
     "show": 4,
@@ -72,8 +74,10 @@ def parse_args(argv: Sequence[str]) -> dict:
             ) from None
     if args["split"] not in SPLITS:
         raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {args['split']!r}")
-    if args["images"] < 1 or args["show"] < 0 or not 0 <= args["threshold"] <= 1:
-        raise ValueError("images must be >= 1, show >= 0 and threshold in [0, 1]")
+    if min(args["images"], args["width"], args["height"]) < 1 or args["show"] < 0:
+        raise ValueError("images, width and height must be >= 1 and show >= 0")
+    if not 0 <= args["threshold"] <= 1:
+        raise ValueError(f"threshold must be in [0, 1], got {args['threshold']}")
     return args
 
 
@@ -99,11 +103,15 @@ def save_segmentation_figure(
     count: int,
     threshold: float,
 ) -> None:
-    """RGB, ground truth, prediction and the prediction kept at ``threshold``, one row an image."""
+    """RGB, ground truth, prediction and the prediction kept at ``threshold`` (black: dropped),
+    one row per image, for the ``count`` views of the first shard with most to segment."""
     colors = class_colors()
     shard = data.shard(0)
-    count = min(count, len(shard["rgb"]))
-    tensors = {key: torch.from_numpy(a[:count]) for key, a in shard.items()}
+    # The views with the most non-structure pixels: where there is something to segment.
+    busiest = np.sort(np.argsort(-(shard["label"] > 0).sum((1, 2)), kind="stable")[:count])
+    shard = {key: a[busiest] for key, a in shard.items()}
+    count = len(busiest)
+    tensors = {key: torch.from_numpy(a) for key, a in shard.items()}
     seg = segmenter(
         tensors["rgb"], tensors["depth"].float(), tensors["intrinsics"], tensors["pose"]
     )
@@ -135,6 +143,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     config = ImageSetConfig(
         split=args["split"],
         images=args["images"],
+        width=args["width"],
+        height=args["height"],
         shard_size=min(500, args["images"]),
         object_view_share=args["object_view_share"],
         seed=args["seed"],

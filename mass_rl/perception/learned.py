@@ -8,7 +8,7 @@ from typing import Any
 import torch
 
 from envs.classes import CLASSES
-from mass_rl.perception.model import SegmentationNet, pixel_heights
+from mass_rl.perception.model import SegmentationNet, fold_batch_norms, pixel_heights
 from mass_rl.perception.segmenters import Segmentation, Segmenter
 
 __all__ = ["CheckpointError", "LearnedSegmenter", "load_checkpoint", "save_checkpoint"]
@@ -100,7 +100,10 @@ class LearnedSegmenter(Segmenter):
         intrinsics_key: str = "intrinsics",
         pose_key: str = "pose",
     ):
-        self.net, self.info = load_checkpoint(checkpoint)
+        net, self.info = load_checkpoint(checkpoint)
+        # Inference only: BatchNorm folded into the convolutions, NHWC memory (oneDNN's
+        # fast layout on CPUs): together about a third faster on one thread.
+        self.net = fold_batch_norms(net).to(memory_format=torch.channels_last)
         self.in_keys = (rgb_key, depth_key, intrinsics_key, pose_key)
 
     @torch.inference_mode()
@@ -120,9 +123,8 @@ class LearnedSegmenter(Segmenter):
             )
         depth = depth.reshape(-1, *depth.shape[-2:])
         height = pixel_heights(depth, intrinsics.reshape(-1, 3, 3), pose.reshape(-1, 5))
-        confidence, index = self.net.predict(
-            self.net.prepare(rgb.reshape(-1, *rgb.shape[-3:]), depth, height)
-        )
+        inputs = self.net.prepare(rgb.reshape(-1, *rgb.shape[-3:]), depth, height)
+        confidence, index = self.net.predict(inputs.contiguous(memory_format=torch.channels_last))
         return Segmentation(
             index.reshape(*batch, *index.shape[-2:]), confidence.reshape(*batch, *index.shape[-2:])
         )

@@ -25,11 +25,12 @@ from collections.abc import Sequence
 import torch
 from torch import nn
 from torch.nn import functional as F
+from torch.nn.utils.fusion import fuse_conv_bn_eval
 
 from envs.classes import CLASSES
 from mass_rl.mapping.projection import pixel_rays
 
-__all__ = ["SegmentationNet", "pixel_heights"]
+__all__ = ["SegmentationNet", "fold_batch_norms", "pixel_heights"]
 
 DEPTH_SCALE = 5.0  # metres to roughly unit range (rooms are at most 8 m across)
 HEIGHT_SCALE = 2.0  # metres to roughly unit range (ceilings are at 2.6 m)
@@ -173,5 +174,36 @@ class SegmentationNet(nn.Module):
 
 def _repeat2(half: torch.Tensor, size: torch.Size) -> torch.Tensor:
     """Each half-resolution pixel over its 2 x 2 block, cut to ``size`` (odd sizes)."""
-    full = half.repeat_interleave(2, dim=-2).repeat_interleave(2, dim=-1)
+    *batch, h, w = half.shape
+    full = half[..., :, None, :, None].expand(*batch, h, 2, w, 2).reshape(*batch, 2 * h, 2 * w)
     return full[..., : size[0], : size[1]]
+
+
+def fold_batch_norms(module: nn.Module) -> nn.Module:
+    """Fold every BatchNorm that follows a convolution into it, in place (inference only).
+
+    The folded network computes the same function in eval mode with one pass
+    less per block (``torch.nn.utils.fusion.fuse_conv_bn_eval``).
+
+    Returns:
+        ``module``, in eval mode.
+    """
+    module.eval()
+    for name, child in module.named_children():
+        if isinstance(child, nn.Sequential):
+            setattr(module, name, _fold_sequential(child))
+        else:
+            fold_batch_norms(child)
+    return module
+
+
+def _fold_sequential(seq: nn.Sequential) -> nn.Sequential:
+    out: list[nn.Module] = []
+    for layer in seq:
+        if isinstance(layer, nn.BatchNorm2d) and out and isinstance(out[-1], nn.Conv2d):
+            out[-1] = fuse_conv_bn_eval(out[-1], layer)
+        elif isinstance(layer, nn.Sequential):
+            out.append(_fold_sequential(layer))
+        else:
+            out.append(fold_batch_norms(layer))
+    return nn.Sequential(*out)

@@ -306,6 +306,9 @@ def _write_model_card(out: Path, cfg: dict[str, Any], metrics: dict[str, Any]) -
         "",
         f"Simulator steps used (images rendered): {metrics['sim_steps']}",
         "",
+        f"Training: {metrics['steps']} steps, {metrics['train_seconds_this_run']:.0f} s in the"
+        " run that finished it (image collection excluded)",
+        "",
         f"Val: miou_all {metrics['miou_all']:.3f}, miou_pickupable "
         f"{metrics['miou_pickupable']:.3f}, pixel accuracy {metrics['pixel_accuracy']:.3f}",
         "",

@@ -3,9 +3,11 @@
 For each disagreement, in an order that avoids conflicts, the policy walks
 to a pose that sees the object within reach, picks it up and checks that it
 is held, walks to a pose that sees its goal within reach, drops it with snap
-and checks the result; an openable is reached and toggled once. Failed
-pickups are retried from the next viewpoint, a bounded number of times, and
-every disagreement ends with an :class:`RearrangementOutcome`.
+and checks the result; an openable is reached and toggled once. A failed
+pickup is retried from another viewpoint; after a failed drop (the object
+falls by the agent) it is picked up again and dropped from another
+viewpoint of the goal; each a bounded number of times. Every disagreement
+ends with an :class:`RearrangementOutcome`.
 
 The policy is written as generators that yield action names and receive the
 observation each action produced (``yield from`` composes the steps), so a
@@ -95,8 +97,8 @@ class RearrangementPolicy:
     Args:
         follower: walks the agent to viewpoints (its traversability is kept
             current by the agent).
-        max_attempts: keyword-only; pickups tried per object, each from the
-            next viewpoint (nearest first).
+        max_attempts: keyword-only; pickups (and drops) tried per object, each
+            from another viewpoint.
         reach: keyword-only; how near the eye goes to an object or goal,
             metres. RoomR interacts within 1.5 m of the true object; the
             default 1.2 leaves room for the map's error in where it is.
@@ -144,14 +146,27 @@ class RearrangementPolicy:
             tried.add(self.follower.target.cell)
             attempts[0] += 1
             obs = yield from self._do(f"pickup_{d.class_name}")
-            if int(np.asarray(obs["held"]).reshape(())) == d.class_index:
+            if _holds(obs, d):
                 break
         else:
             return "pickup_failed"
-        if not (yield from self._go_to(d.goal)):
-            return "goal_unreachable"
-        obs = yield from self._do("drop_held_object_with_snap")
-        return "placed" if _success(obs) else "drop_failed"
+        return (yield from self._place(d))
+
+    def _place(self, d: Disagreement) -> Generator[str, Mapping, Status]:
+        """Drop the held object at its goal; after a failed drop (the object falls by the
+        agent) pick it up again and try from another viewpoint of the goal."""
+        tried: set = set()
+        for _ in range(self.max_attempts):
+            if not (yield from self._go_to(d.goal, avoid=tried)):
+                return "drop_failed" if tried else "goal_unreachable"
+            tried.add(self.follower.target.cell)
+            obs = yield from self._do("drop_held_object_with_snap")
+            if _success(obs):
+                return "placed"
+            obs = yield from self._do(f"pickup_{d.class_name}")
+            if not _holds(obs, d):
+                break
+        return "drop_failed"
 
     def _toggle(self, d: Disagreement, attempts: list[int]) -> Generator[str, Mapping, Status]:
         if not (yield from self._go_to(d.current)):
@@ -175,6 +190,10 @@ class RearrangementPolicy:
         """Yield one action; the observation it produced."""
         self._obs = yield action
         return self._obs
+
+
+def _holds(obs: Mapping, d: Disagreement) -> bool:
+    return int(np.asarray(obs["held"]).reshape(())) == d.class_index
 
 
 def _success(obs: Mapping) -> bool:

@@ -19,7 +19,7 @@ from mass_rl.perception.learned import (
     save_checkpoint,
 )
 from mass_rl.perception.metrics import ConfusionMatrix, ThresholdSweep
-from mass_rl.perception.model import SegmentationNet
+from mass_rl.perception.model import SegmentationNet, pixel_heights
 from mass_rl.perception.training import train_segmentation
 
 TINY = {
@@ -153,3 +153,26 @@ def test_class_weights_favour_rare_classes(tmp_path):
     assert weights[rare] > weights[common]
     with pytest.raises(ValueError, match="class_weighting"):
         training._class_weights(data, "focal", len(CLASSES))
+
+
+def test_the_segmenter_runs_a_folded_network_that_predicts_what_the_checkpoint_does(tmp_path):
+    torch.manual_seed(0)
+    net = SegmentationNet(widths=(8, 8, 8, 8), head_width=8)
+    net.train()
+    x = torch.rand(2, 5, 16, 16)
+    for _ in range(3):  # move the BatchNorm statistics away from their defaults
+        net(x)
+    save_checkpoint(tmp_path / "s.pt", net)
+    segmenter = LearnedSegmenter(checkpoint=tmp_path / "s.pt")
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in segmenter.net.modules())
+    rgb = torch.randint(0, 256, (2, 16, 16, 3), dtype=torch.uint8)
+    depth = torch.rand(2, 16, 16) * 3
+    k = torch.tensor([[8.0, 0, 8], [0, 8, 8], [0, 0, 1]]).expand(2, 3, 3)
+    pose = torch.tensor([0.0, 0, 1.5, 0, 0.5]).expand(2, 5)
+    out = segmenter(rgb, depth, k, pose)
+    reference, _ = load_checkpoint(tmp_path / "s.pt")
+    with torch.inference_mode():
+        inputs = reference.prepare(rgb, depth, pixel_heights(depth, k, pose))
+        confidence, index = reference.predict(inputs)
+    assert torch.equal(out.class_index, index)
+    torch.testing.assert_close(out.confidence, confidence, atol=1e-4, rtol=1e-4)

@@ -46,14 +46,15 @@ def _step(pose, action):
     return [x, y, z, yaw, pitch]
 
 
-def _run(disagreements, *, pickup_works_at: int, drop_works: bool = True, max_attempts=2):
-    """Drive the policy; pickups succeed from the ``pickup_works_at``-th try (1-based)."""
+def _run(disagreements, *, pickup_works_at: int, drop_works_at: int = 1, max_attempts=2):
+    """Drive the policy; pickups (drops) succeed from the ``pickup_works_at``-th
+    (``drop_works_at``-th) try, 1-based."""
     policy = RearrangementPolicy(
         PathFollower(LatticePlanner(Traversability())), max_attempts=max_attempts
     )
     obs = {"pose": [0.0, 0.0, 1.5, 0.0, 0.0], "action_success": True, "held": -1}
     policy.observe(obs)
-    actions, pickups = [], 0
+    actions, pickups, drops = [], 0, 0
     plan = policy.run(disagreements)
     action = next(plan, None)
     while action is not None:
@@ -64,7 +65,8 @@ def _run(disagreements, *, pickup_works_at: int, drop_works: bool = True, max_at
             success = pickups >= pickup_works_at
             held = CLASS_INDEX[action.removeprefix("pickup_")] if success else -1
         elif action == "drop_held_object_with_snap":
-            success, held = drop_works, -1
+            drops += 1
+            success, held = drops >= drop_works_at, -1
         obs = {"pose": _step(obs["pose"], action), "action_success": success, "held": held}
         try:
             action = plan.send(obs)
@@ -90,10 +92,15 @@ def test_a_failed_pickup_is_retried_from_another_viewpoint_then_given_up():
     assert policy.outcomes[0].status == "pickup_failed"
 
 
-def test_a_failed_drop_is_reported():
-    policy, _ = _run(
-        [_moved((1.0, 0.0, 0.8), (-1.0, 0.5, 0.8))], pickup_works_at=1, drop_works=False
-    )
+def test_a_failed_drop_is_picked_up_and_retried_elsewhere_then_reported():
+    moved = _moved((1.0, 0.0, 0.8), (-1.0, 0.5, 0.8))
+    policy, actions = _run([moved], pickup_works_at=1, drop_works_at=2)
+    assert actions.count("drop_held_object_with_snap") == 2 and actions.count("pickup_mug") == 2
+    assert policy.outcomes[0].status == "placed"
+    first = actions.index("drop_held_object_with_snap")
+    assert actions[first + 1] == "pickup_mug", "it picks the fallen object up at once"
+    policy, actions = _run([moved], pickup_works_at=1, drop_works_at=9)
+    assert actions.count("drop_held_object_with_snap") == 2
     assert policy.outcomes[0].status == "drop_failed"
 
 
