@@ -7,6 +7,26 @@ import json
 from collections.abc import Callable
 
 
+def recorder(bench: str, common: dict, *, digits: int | None = None) -> Callable[..., dict]:
+    """A ``record(name, value, unit, **extra)`` building one JSON line of DESIGN.md's format.
+
+    Args:
+        bench: the benchmark's name (the ``bench`` field).
+        common: fields every line of the run carries (resolution, threads, ...).
+        digits: keyword-only; round ``value`` and an extra ``per_round`` list to
+            this many digits (None: as given).
+    """
+
+    def record(name: str, value: float, unit: str, **extra) -> dict:
+        if digits is not None:
+            value = round(value, digits)
+            if "per_round" in extra:
+                extra["per_round"] = [round(v, digits) for v in extra["per_round"]]
+        return {"bench": bench, "name": name, "value": value, "unit": unit, **extra, **common}
+
+    return record
+
+
 def run_main(
     run: Callable[..., list[dict]],
     *,

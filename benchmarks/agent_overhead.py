@@ -26,7 +26,7 @@ import statistics
 import time
 
 import torch
-from _cli import run_main  # benchmarks/ is the script's folder
+from _cli import recorder, run_main  # benchmarks/ is the script's folder
 
 from envs import RearrangeSim, split_tasks
 from mass_rl.agent import MassAgent
@@ -92,15 +92,7 @@ def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
         "seed": seed,
     }
 
-    def record(name: str, value: float, unit: str, **extra) -> dict:
-        return {
-            "bench": BENCH,
-            "name": name,
-            "value": round(value, 3),
-            "unit": unit,
-            **extra,
-            **common,
-        }
+    record = recorder(BENCH, common, digits=3)
 
     return [
         record("agent_ms_per_step", agent_ms, "ms"),

@@ -44,7 +44,7 @@ import time
 
 import numpy as np
 import torch
-from _cli import run_main  # benchmarks/ is the script's folder
+from _cli import recorder, run_main  # benchmarks/ is the script's folder
 
 from envs import CLASSES, RearrangeSim, split_tasks
 from mass_rl.mapping import SemanticVoxelMap, VoxelGrid, backproject_depth
@@ -246,8 +246,7 @@ def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
         "seed": seed,
     }
 
-    def record(name: str, value: float, unit: str, **extra) -> dict:
-        return {"bench": BENCH, "name": name, "value": value, "unit": unit, **extra, **common}
+    record = recorder(BENCH, common)
 
     return [
         record(

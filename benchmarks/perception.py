@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from _cli import run_main  # benchmarks/ is the script's folder
+from _cli import recorder, run_main  # benchmarks/ is the script's folder
 
 from envs import RearrangeSim, split_tasks
 from envs.sim.world import AgentPose
@@ -133,21 +133,13 @@ def run(
         "checkpoint": Path(checkpoint).name,
     }
 
-    def record(name: str, value: float, unit: str, per_round: list[float]) -> dict:
-        return {
-            "bench": BENCH,
-            "name": name,
-            "value": round(value, 3),
-            "unit": unit,
-            "per_round": [round(v, 3) for v in per_round],
-            **common,
-        }
+    record = recorder(BENCH, common, digits=3)
 
     ratios = [i / r for i, r in zip(infer, render, strict=True)]
     return [
-        record("infer_ms_per_frame", statistics.median(infer), "ms", infer),
-        record("render_ms_per_frame", statistics.median(render), "ms", render),
-        record("infer_over_render", statistics.median(ratios), "ratio", ratios),
+        record("infer_ms_per_frame", statistics.median(infer), "ms", per_round=infer),
+        record("render_ms_per_frame", statistics.median(render), "ms", per_round=render),
+        record("infer_over_render", statistics.median(ratios), "ratio", per_round=ratios),
     ]
 
 

@@ -136,7 +136,6 @@ class MassAgent:
             self.follower.reset()
         self._observe(obs, phase)
         self._obs = obs
-        self.rearranger.observe(obs)
         name = self._plan.send(obs) if self._started else next(self._plan)
         self._started = True
         self.steps[phase] += 1

@@ -14,7 +14,17 @@ import numpy as np
 from envs.sim.world import AgentPose
 from mass_rl.rearrange import GroundTruthChange, GroundTruthOpenable
 
-__all__ = ["ground_truth_changes", "ground_truth_openables", "to_agent_frame"]
+__all__ = ["ground_truth_changes", "ground_truth_openables", "start_frame", "to_agent_frame"]
+
+
+def start_frame(task) -> tuple[float, float, float]:
+    """World ``(x, y, yaw)`` of the frame agent poses and maps are relative to (the start pose).
+
+    A relative point ``p`` is at ``(x, y) + R(yaw) p`` in the world (ground truth).
+    """
+    start = AgentPose(*task.start_cell, task.start_yaw_index)
+    eye = start.eye()
+    return float(eye[0]), float(eye[1]), start.yaw
 
 
 def to_agent_frame(task, points: np.ndarray) -> np.ndarray:
@@ -30,9 +40,9 @@ def to_agent_frame(task, points: np.ndarray) -> np.ndarray:
         >>> to_agent_frame(task, start[None])[0, :2].round(6).tolist()
         [0.0, 0.0]
     """
-    start = AgentPose(*task.start_cell, task.start_yaw_index)
-    delta = np.asarray(points, dtype=float).reshape(-1, 3) - [*start.eye()[:2], 0.0]
-    c, s = math.cos(start.yaw), math.sin(start.yaw)
+    x0, y0, yaw = start_frame(task)
+    delta = np.asarray(points, dtype=float).reshape(-1, 3) - [x0, y0, 0.0]
+    c, s = math.cos(yaw), math.sin(yaw)
     x, y = c * delta[:, 0] + s * delta[:, 1], -s * delta[:, 0] + c * delta[:, 1]
     return np.stack([x, y, delta[:, 2]], 1)
 

@@ -35,6 +35,7 @@ from envs.expert import plan_actions
 from envs.show import class_colors, draw_plan, parse_args
 from envs.sim.world import AgentPose
 from envs.tasks import scene_seeds
+from mass_rl.evaluation.ground_truth import start_frame
 from mass_rl.mapping import SemanticVoxelMap
 from mass_rl.transforms import ground_truth_map_transform
 
@@ -44,7 +45,6 @@ __all__ = [
     "main",
     "oracle_coverage_walkthrough",
     "render_oracle_walkthrough_map",
-    "start_frame",
 ]
 
 FILE = "walkthrough_map.png"
@@ -184,16 +184,6 @@ def draw_top_down(ax, vmap: SemanticVoxelMap) -> tuple:
     )
     counts = np.bincount(best[mass > 0].ravel(), minlength=len(CLASSES))
     return shown, [int(c) for c in np.argsort(-counts) if counts[c] > 0]
-
-
-def start_frame(task) -> tuple[float, float, float]:
-    """World ``(x, y, yaw)`` of the frame agent poses and maps are relative to (the start pose).
-
-    A relative point ``p`` is at ``(x, y) + R(yaw) p`` in the world (ground truth).
-    """
-    start = AgentPose(*task.start_cell, task.start_yaw_index)
-    eye = start.eye()
-    return float(eye[0]), float(eye[1]), start.yaw
 
 
 def main(argv: Sequence[str] | None = None) -> int:

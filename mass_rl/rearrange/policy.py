@@ -119,6 +119,7 @@ class RearrangementPolicy:
         self.reach = float(reach)
         self.outcomes: list[RearrangementOutcome] = []
         self._obs: Mapping | None = None
+        self._attempts = 0  # pickups or toggles tried for the disagreement being fixed
 
     def run(self, disagreements: Sequence[Disagreement]) -> Generator[str, Mapping, None]:
         """Fix ``disagreements`` in :func:`conflict_free_order`.
@@ -129,22 +130,21 @@ class RearrangementPolicy:
         """
         self.outcomes = []
         for d in conflict_free_order(disagreements):
-            attempts = [0]
-            fix = self._toggle(d, attempts) if d.kind == "openness" else self._move(d, attempts)
-            status = yield from fix
-            self.outcomes.append(RearrangementOutcome(d, status, attempts[0]))
+            self._attempts = 0
+            status = yield from (self._toggle(d) if d.kind == "openness" else self._move(d))
+            self.outcomes.append(RearrangementOutcome(d, status, self._attempts))
 
     def observe(self, obs: Mapping) -> None:
         """Give the policy the observation before its first action."""
         self._obs = obs
 
-    def _move(self, d: Disagreement, attempts: list[int]) -> Generator[str, Mapping, Status]:
+    def _move(self, d: Disagreement) -> Generator[str, Mapping, Status]:
         tried: set = set()
         for _ in range(self.max_attempts):
             if not (yield from self._go_to(d.current, avoid=tried)):
                 return "pickup_failed" if tried else "object_unreachable"
             tried.add(self.follower.target.cell)
-            attempts[0] += 1
+            self._attempts += 1
             obs = yield from self._do(f"pickup_{d.class_name}")
             if _holds(obs, d):
                 break
@@ -168,10 +168,10 @@ class RearrangementPolicy:
                 break
         return "drop_failed"
 
-    def _toggle(self, d: Disagreement, attempts: list[int]) -> Generator[str, Mapping, Status]:
+    def _toggle(self, d: Disagreement) -> Generator[str, Mapping, Status]:
         if not (yield from self._go_to(d.current)):
             return "object_unreachable"
-        attempts[0] += 1
+        self._attempts += 1
         obs = yield from self._do(f"open_by_type_{d.class_name}")
         return "toggled" if _success(obs) else "toggle_failed"
 

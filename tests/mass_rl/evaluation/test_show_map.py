@@ -10,12 +10,12 @@ import torch
 from torchrl.envs import TransformedEnv
 
 from envs import CLASS_INDEX, RearrangeEnv, TaskKey
+from mass_rl.evaluation.ground_truth import start_frame
 from mass_rl.evaluation.show_map import (
     FILE,
     main,
     oracle_coverage_walkthrough,
     render_oracle_walkthrough_map,
-    start_frame,
 )
 from mass_rl.transforms import ground_truth_map_transform
 
