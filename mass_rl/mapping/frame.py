@@ -227,7 +227,7 @@ def group_pixels(
     dtype = torch.int32 if (sentinel + 1) * c <= _INT32_MAX else torch.int64
     entries = keys.to(dtype)
     if labels is not None:
-        entries = entries * c + labels.cls.to(dtype)
+        entries = torch.add(labels.cls.to(dtype), entries, alpha=c)  # key * C + class
     weights = None if labels is None else labels.weight
     with_pairs = labels is not None
     if with_pairs and labels.extra_pixel is not None:
@@ -318,8 +318,8 @@ def _frame_numpy(
     of equal keys along the row-major order and summed per run without any
     gather. Only the runs, about a quarter of the pixels, are sorted, with
     numpy's vectorised sort of ``key << bits | run`` (torch's CPU sort of
-    int32 is several times slower); sums then go from runs to groups to
-    voxels as differences of cumulative sums over consecutive segments.
+    int32 is several times slower); sums then go from runs to groups (pairs)
+    and voxels as differences of cumulative sums over consecutive segments.
     """
     e = entries.numpy()
     change = np.flatnonzero(e[1:] != e[:-1]) + 1
@@ -336,10 +336,6 @@ def _frame_numpy(
     group_end, group_keys = group_end[:p], group_keys[:p]
     voxel_of_group = group_keys // c
     voxel_end = _segment_ends(voxel_of_group)
-
-    def per_voxel(per_run: np.ndarray) -> np.ndarray:
-        return _segment_sums(_segment_sums(per_run[order], group_end), voxel_end)
-
     group_counts = _segment_sums((run_end - run_start)[order], group_end)
     pixel_counts = _segment_sums(group_counts, voxel_end)
     color_sums = None
@@ -347,8 +343,9 @@ def _frame_numpy(
         values = colors.numpy()
         packable = values.dtype == np.uint8 and int(pixel_counts.max(initial=0)) < _PACKED_PIXELS
         # Three 21-bit fields in one integer: one 1-D pass instead of three (or a slow 2D one).
-        sums = per_voxel(_segment_sums(_pack_rgb(values) if packable else values, run_end))
-        color_sums = torch.from_numpy(_unpack_rgb(sums) if packable else sums).to(torch.float32)
+        per_run = _segment_sums(_pack_rgb(values) if packable else values, run_end)
+        sums = _segment_sums(per_run[order], group_end[voxel_end - 1])  # runs -> voxels
+        color_sums = torch.from_numpy(_unpack_rgb(sums) if packable else sums.astype(np.float32))
     voxels = torch.from_numpy(voxel_of_group[voxel_end - 1]).to(entries.dtype)
     pixel_counts = torch.from_numpy(pixel_counts).to(torch.float32)
     empty = torch.empty(0, dtype=torch.int64)
@@ -359,9 +356,9 @@ def _frame_numpy(
     )
     mass = group_counts
     if weights is not None:
-        mass = _segment_sums(np.add.reduceat(weights.numpy(), run_start)[order], group_end)
-    geo = torch.from_numpy(mass).to(torch.float32) / pixel_counts[pair_voxel]
-    cls = torch.from_numpy(group_keys % c)
+        mass = _segment_sums(_segment_sums(weights.numpy(), run_end)[order], group_end)
+    geo = torch.from_numpy(mass).to(torch.float32).div_(pixel_counts.index_select(0, pair_voxel))
+    cls = torch.from_numpy(group_keys - voxel_of_group * c)  # numpy's int % is ~10x slower
     return FrameVoxels(voxels, pixel_counts, pair_voxel, cls, geo, color_sums)
 
 
@@ -393,23 +390,37 @@ _FIELD_WEIGHTS = np.array([2.0 ** (2 * _FIELD), 2.0**_FIELD, 1.0])
 
 
 def _unpack_rgb(packed: np.ndarray) -> np.ndarray:
-    mask = np.uint64(2**_FIELD - 1)
-    fields = [(packed >> np.uint64(2 * _FIELD)) & mask, (packed >> np.uint64(_FIELD)) & mask]
-    return np.stack([*fields, packed & mask], 1).astype(np.int64)
+    """uint64 ``(N,)`` of :func:`_pack_rgb` sums -> float32 ``(N, 3)`` (21-bit fields: exact)."""
+    out = np.empty((len(packed), 3), np.float32)
+    out[:, 0] = packed >> np.uint64(2 * _FIELD)
+    out[:, 1] = (packed >> np.uint64(_FIELD)) & _FIELD_MASK
+    out[:, 2] = packed & _FIELD_MASK
+    return out
+
+
+_FIELD_MASK = np.uint64(2**_FIELD - 1)
 
 
 def _segment_sums(values: np.ndarray, ends: np.ndarray) -> np.ndarray:
     """Sums over consecutive segments ending (exclusive) at ``ends``, by cumulative sums.
 
-    Exact for integers: uint8 accumulates in int32 (room for 8.4 M pixels of
-    255), uint64 modulo 2**64, other integers in int64; floats in float64.
-    This beats ``np.add.reduceat`` on 2D arrays several times.
+    Exact for integers: uint64 modulo 2**64 (packed colours: wrap-around is
+    defined for unsigned), 1D integers in int64, 2D uint8 in int32 (room for
+    8.4 M pixels of 255), other integers in int64; floats in float64. This
+    beats ``np.add.reduceat`` on 2D arrays several times; the running totals
+    of 1D int64 and float64 come from ``torch.cumsum`` (zero-copy), 4-7x
+    faster than numpy's (torch's integer cumsum is signed: not for uint64).
     """
     if values.dtype.kind == "f":
         dtype = np.float64
-    elif values.dtype == np.uint64:  # packed colours: wrap-around is defined for unsigned
+    elif values.dtype == np.uint64:
         dtype = np.uint64
+    elif values.ndim == 1 or values.itemsize > 1 or len(values) >= 2**23:
+        dtype = np.int64
     else:
-        dtype = np.int32 if values.itemsize == 1 and len(values) < 2**23 else np.int64
-    totals = np.cumsum(values, axis=0, dtype=dtype)[ends - 1]
-    return np.diff(totals, axis=0, prepend=np.zeros((1, *values.shape[1:]), dtype))
+        dtype = np.int32
+    if values.ndim == 1 and dtype != np.uint64:
+        totals = torch.cumsum(torch.from_numpy(values.astype(dtype, copy=False)), 0).numpy()
+    else:
+        totals = np.cumsum(values, axis=0, dtype=dtype)
+    return np.diff(totals[ends - 1], axis=0, prepend=np.zeros((1, *values.shape[1:]), dtype))

@@ -100,12 +100,14 @@ def check_intrinsics(
     k = torch.as_tensor(intrinsics, device=device).to(torch.float64)
     if k.shape != (3, 3):
         raise ValueError(f"intrinsics K must have shape (3, 3), got {tuple(k.shape)}")
-    if not bool(torch.isfinite(k).all()):
-        raise ValueError(f"intrinsics K must be finite, got {k.tolist()}")
-    if k[2].tolist() != [0.0, 0.0, 1.0] or k[1, 0] != 0 or k[0, 0] * k[1, 1] == 0:
+    # Checked on Python floats: one conversion instead of a handful of tiny tensor ops.
+    (fx, _, _), (zero, fy, _), last = rows = k.tolist()
+    if not all(math.isfinite(v) for row in rows for v in row):
+        raise ValueError(f"intrinsics K must be finite, got {rows}")
+    if last != [0.0, 0.0, 1.0] or zero != 0 or fx * fy == 0:
         raise ValueError(
             "intrinsics K must be [[fx, s, cx], [0, fy, cy], [0, 0, 1]] with fx, fy != 0,"
-            f" got {k.tolist()}"
+            f" got {rows}"
         )
     return k
 
@@ -132,7 +134,7 @@ def check_pose(pose: TensorLike, *, device: torch.device | str | None = None) ->
         raise ValueError(
             f"pose must have shape (5,) = (x, y, z, yaw, pitch), got {tuple(pose.shape)}"
         )
-    if not bool(torch.isfinite(pose).all()):
+    if not all(math.isfinite(v) for v in pose.tolist()):
         raise ValueError(f"pose must be finite, got {pose.tolist()}")
     return pose
 

@@ -26,16 +26,24 @@ def searchsorted(sorted_keys: torch.Tensor, values: torch.Tensor) -> torch.Tenso
     """Left insertion points of ``values`` in ``sorted_keys`` (int64).
 
     On the CPU this goes through numpy, whose binary search is about 3x
-    faster than ``torch.searchsorted`` on int32 keys (zero-copy both ways).
+    faster than ``torch.searchsorted`` on int32 keys (zero-copy both ways),
+    and searches only the slice of keys between the smallest and the largest
+    value: a frame's voxels span a fraction of the map, and the shorter
+    search is about 2.5x faster.
 
     Examples:
         >>> searchsorted(torch.tensor([1, 3, 5]), torch.tensor([0, 3, 4, 9])).tolist()
         [0, 1, 2, 3]
     """
-    if sorted_keys.device.type == "cpu":
-        found = np.searchsorted(sorted_keys.numpy(), values.numpy())
-        return torch.from_numpy(found.astype(np.int64, copy=False))
-    return torch.searchsorted(sorted_keys, values)
+    if sorted_keys.device.type != "cpu":
+        return torch.searchsorted(sorted_keys, values)
+    keys, queries = sorted_keys.numpy(), values.numpy()
+    if not len(queries):
+        return torch.zeros(values.shape, dtype=torch.int64)
+    low = int(np.searchsorted(keys, queries.min()))
+    high = int(np.searchsorted(keys, queries.max(), side="right"))
+    found = np.searchsorted(keys[low:high], queries).astype(np.int64, copy=False) + low
+    return torch.from_numpy(found)
 
 
 def insert_sorted(values: torch.Tensor, insert_at: torch.Tensor, new: torch.Tensor) -> torch.Tensor:
@@ -63,6 +71,16 @@ def _insert_sorted_torch(
     out[torch.arange(size, device=device) + shift] = values
     out[insert_at + torch.arange(len(new), device=device)] = new
     return out
+
+
+def _ascending(keys: torch.Tensor) -> bool:
+    """Strictly ascending (numpy on the CPU: 5x less overhead than torch at this size)."""
+    if len(keys) < 2:
+        return True
+    if keys.device.type == "cpu":
+        k = keys.numpy()
+        return bool(np.all(k[1:] > k[:-1]))
+    return bool((keys[1:] > keys[:-1]).all())
 
 
 class SparseRows:
@@ -144,7 +162,7 @@ class SparseRows:
             return pos, zeros, zeros.bool()
         # Past the end, the last key is smaller than the query: the equality fails as it should.
         at = pos.clamp(max=self.size - 1)
-        return pos, self.order[at], self.keys[at] == keys
+        return pos, self.order.index_select(0, at), self.keys.index_select(0, at) == keys
 
     def rows(self, keys: torch.Tensor) -> torch.Tensor:
         """Rows of sorted unique ``keys``, appending zero rows for keys not stored yet.
@@ -158,7 +176,7 @@ class SparseRows:
         Raises:
             ValueError: if ``keys`` are not ascending and unique.
         """
-        if len(keys) > 1 and not bool((keys[1:] > keys[:-1]).all()):
+        if not _ascending(keys):
             raise ValueError("keys must be sorted ascending and unique")
         pos, rows, found = self._locate(keys)
         fresh = ~found

@@ -367,35 +367,35 @@ class SemanticVoxelMap:
         stats = self._store["stats"].index_select(0, rows)
         # occupancy * eps + (1 - eps), count + 1, age + 1 (the decay m * eps of every class).
         stats[:, OCCUPANCY:].mul_(self._observe_mul).add_(self._observe_add)
-        age = stats[:, AGE]
         if colors is not None:
-            to_unit = colors[1]
-            frame_mean = frame.color_sums.div_(frame.pixel_counts[:, None] / to_unit)
+            frame_mean = frame.color_sums.div_(frame.pixel_counts.div(colors[1]).unsqueeze(1))
             mean = stats[:, RGB]
-            mean.add_((frame_mean - mean) / stats[:, COUNT, None])
-        scale = self._scale(age)
+            mean.add_(frame_mean.sub_(mean).div_(stats[:, COUNT : COUNT + 1]))
+        scale = self._scale(stats[:, AGE])
         if len(frame.pair_cls):
+            # index_select / index_copy_ rather than advanced indexing: about 3x less
+            # overhead per call, which counts at a few thousand pairs a frame.
             flat = self._store["values"].view(-1)
-            at = rows[frame.pair_voxel] * self.num_classes + frame.pair_cls
+            at = rows.index_select(0, frame.pair_voxel).mul_(self.num_classes).add_(frame.pair_cls)
             # + v_geo * (1 - eps), divided by the row's scale; pairs are unique: no write clash.
-            added = frame.pair_geo * (1.0 - eps) / scale[frame.pair_voxel]
-            flat[at] = (flat[at].float() + added).to(self.dtype)
+            added = frame.pair_geo.mul(1.0 - eps).div_(scale.index_select(0, frame.pair_voxel))
+            flat.index_copy_(0, at, flat.index_select(0, at).float().add_(added).to(self.dtype))
         self._rescale(rows, stats, scale)
         self._store["stats"].index_copy_(0, rows, stats)
 
     def _scale(self, age: torch.Tensor) -> torch.Tensor:
         """``eps ** age`` by table lookup: exact, and much faster than ``torch.pow`` on CPU."""
-        return self._scales[age.to(torch.int64)]
+        return self._scales.index_select(0, age.to(torch.int64))
 
     def _rescale(self, rows: torch.Tensor, stats: torch.Tensor, scale: torch.Tensor) -> None:
         """Fold the scale into the values of rows that reached ``_max_age`` (``stats`` in place)."""
         due = (stats[:, AGE] >= self._max_age).nonzero().squeeze(1)
         if not len(due):
             return
-        values = self._store["values"]
-        old = values.index_select(0, rows[due]).float()
-        values.index_copy_(0, rows[due], (old * scale[due, None]).to(self.dtype))
-        stats[due, AGE] = 0.0
+        values, due_rows = self._store["values"], rows.index_select(0, due)
+        folded = values.index_select(0, due_rows).float().mul_(scale.index_select(0, due)[:, None])
+        values.index_copy_(0, due_rows, folded.to(self.dtype))
+        stats[:, AGE].index_fill_(0, due, 0.0)
 
     # -- free-space carving ----------------------------------------------------------------------
     def _carve(
