@@ -117,6 +117,12 @@ class MassAgent:
         """Start an episode: fresh maps, traversability, search budget and plan."""
         del obs
         self.maps = [SemanticVoxelMap(**self.map_options) for _ in range(2)]
+        # Each map's obstacle and seen grids (so a new phase starts from empty ones), kept
+        # up to date a frame's touched columns at a time.
+        self._grids = [
+            torch.zeros(2, *vmap.grid.shape[:2], dtype=torch.bool, device=vmap.device)
+            for vmap in self.maps
+        ]
         self.traversability.reset()
         self.follower.reset()
         self.search.reset(seed=self.seed)
@@ -175,9 +181,12 @@ class MassAgent:
 
     # -- per step --------------------------------------------------------------------------------
     def _observe(self, obs: Mapping, phase: int) -> None:
+        self._update_map(obs, self.maps[phase])
+        self._update_traversability(phase)
+
+    def _update_map(self, obs: Mapping, vmap: SemanticVoxelMap) -> None:
         inputs = [torch.as_tensor(_lookup(obs, key)) for key in self.segmenter.in_keys]
         seg = self.segmenter(*inputs)
-        vmap = self.maps[phase]
         vmap.update(
             torch.as_tensor(obs["depth"]),
             torch.as_tensor(obs["intrinsics"]),
@@ -186,9 +195,14 @@ class MassAgent:
             confidence=seg.confidence,
             rgb=torch.as_tensor(obs["rgb"]),
         )
-        self.traversability.update(
-            vmap.obstacles(ignore_classes=PICKUPABLE), seen=vmap.seen_columns()
-        )
+
+    def _update_traversability(self, phase: int) -> None:
+        # Only the columns this frame touched can change: re-read those, not the whole map.
+        vmap, (obstacles, seen) = self.maps[phase], self._grids[phase]
+        columns = vmap.touched_columns()
+        obstacles.view(-1)[columns] = vmap.obstacles(ignore_classes=PICKUPABLE, columns=columns)
+        seen.view(-1)[columns] = vmap.seen_columns(columns=columns)
+        self.traversability.update(obstacles, seen=seen)
 
     # -- the plan ----------------------------------------------------------------------------------
     def _episode(self) -> Generator[str, Mapping, None]:
@@ -197,7 +211,9 @@ class MassAgent:
         yield from self._explore(1)
         self.detection = self.detector(self.maps[0], self.maps[1])
         self.rearranger.observe(self._obs)
-        yield from self.rearranger.run(self.detection.disagreements)
+        yield from self.rearranger.run(
+            self.detection.disagreements, instances=self.detection.unshuffle.instances
+        )
         while True:
             yield "done"
 

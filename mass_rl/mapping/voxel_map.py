@@ -50,7 +50,7 @@ from mass_rl.mapping.carving import in_front_of_surface
 from mass_rl.mapping.frame import FrameVoxels, group_pixels, pixel_labels
 from mass_rl.mapping.grid import VoxelGrid
 from mass_rl.mapping.projection import _world_points, check_depth, check_intrinsics, check_pose
-from mass_rl.mapping.storage import SparseRows
+from mass_rl.mapping.storage import SparseRows, searchsorted
 
 __all__ = ["SemanticVoxelMap"]
 
@@ -179,6 +179,7 @@ class SemanticVoxelMap:
             key_dtype=self.grid.key_dtype,
             device=self.device,
         )
+        self._touched = torch.empty(0, dtype=torch.int64, device=self.device)
 
     # -- state -----------------------------------------------------------------------------------
     def clear(self) -> None:
@@ -191,10 +192,35 @@ class SemanticVoxelMap:
             0
         """
         self._store.clear()
+        self._touched = torch.empty(0, dtype=torch.int64, device=self.device)
 
     def reset(self) -> None:
         """Same as :meth:`clear` (the name torchrl's ``Transform.reset`` will call)."""
         self.clear()
+
+    def touched_columns(self) -> torch.Tensor:
+        """The voxel columns the last :meth:`update` changed, as flat ``i * Y + j`` indices.
+
+        A column is touched when the frame observed one of its voxels or
+        carving decayed or deleted one: the columns where :meth:`obstacles`
+        and :meth:`seen_columns` may have changed (and the only ones), so a
+        caller can keep its own full grids up to date with
+        ``obstacles(columns=...)``. Empty before the first update and after
+        :meth:`clear` (which changes every column: start such grids afresh).
+
+        Returns:
+            int64 ``(T,)``, ascending and unique.
+
+        Examples:
+            >>> vmap = SemanticVoxelMap(num_classes=4)
+            >>> k = torch.tensor([[200.0, 0, 1.5], [0, 200, 1.5], [0, 0, 1]])
+            >>> pose = torch.tensor([0.0, 0.0, 1.0, 0.0, 0.0])
+            >>> vmap.update(torch.full((4, 4), 2.01), k, pose)
+            2
+            >>> vmap.touched_columns().tolist()  # columns (200, 159) and (200, 160)
+            [64159, 64160]
+        """
+        return self._touched
 
     @property
     def num_voxels(self) -> int:
@@ -324,8 +350,12 @@ class SemanticVoxelMap:
         )
         rows = self._store.rows(frame.keys)
         self._fuse(rows, frame, colors)
+        nz = self.grid.shape[2]
+        touched = torch.unique_consecutive(frame.keys.to(torch.int64) // nz)  # keys ascend
         if self.carve_free_space:
-            self._carve(depth, intrinsics, pose, rows)
+            carved = self._carve(depth, intrinsics, pose, rows)
+            touched = torch.cat([touched, carved.to(torch.int64) // nz]).unique()
+        self._touched = touched
         return len(rows)
 
     def _pixel_colors(
@@ -400,8 +430,11 @@ class SemanticVoxelMap:
     # -- free-space carving ----------------------------------------------------------------------
     def _carve(
         self, depth: torch.Tensor, intrinsics: torch.Tensor, pose: torch.Tensor, hit: torch.Tensor
-    ) -> None:
-        """Eq. 1 with ``v_geo = 0`` on voxels seen through; prune the faded ones."""
+    ) -> torch.Tensor:
+        """Eq. 1 with ``v_geo = 0`` on voxels seen through; prune the faded ones.
+
+        Returns the keys of the voxels it carved (decayed or deleted), ascending.
+        """
         store, eps = self._store, self.epsilon
         free = in_front_of_surface(
             self.centers,
@@ -414,16 +447,17 @@ class SemanticVoxelMap:
         )
         observed = torch.zeros(store.size, dtype=torch.bool, device=self.device)
         observed[hit] = True
-        rows = store.order[free]
-        rows = rows[~observed[rows]]
+        seen_through = free & ~observed[store.order]  # in key order, as ``free``
+        rows, keys = store.order[seen_through], store.keys[seen_through]
         if not len(rows):
-            return
+            return keys
         stats = store["stats"].index_select(0, rows)
         stats[:, AGE].add_(1.0)
         stats[:, OCCUPANCY].mul_(eps)
         self._rescale(rows, stats, self._scale(stats[:, AGE]))
         store["stats"].index_copy_(0, rows, stats)
         store.remove(rows[stats[:, OCCUPANCY] < self.prune_below])
+        return keys
 
     # -- queries ---------------------------------------------------------------------------------
     def _plan_cells(self, cell_size: float | None) -> tuple[float, int, int]:
@@ -435,34 +469,102 @@ class SemanticVoxelMap:
         nx, ny, _ = self.grid.shape
         return cell, math.ceil(nx * size / cell - 1e-6), math.ceil(ny * size / cell - 1e-6)
 
-    def _band_cells(
-        self, cell: float, ny: int, z_range: tuple[float, float]
-    ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Rows of the voxels whose centre z lies in ``[low, high)``, and their flat cells."""
+    def _band_layers(self, z_range: tuple[float, float]) -> tuple[int, int]:
+        """The voxel layers ``[first, last)`` whose centre z lies in ``[low, high)``."""
         low, high = (float(v) for v in z_range)
         if not low < high:
             raise ValueError(f"z_range must be (low, high) with low < high, got {z_range!r}")
         grid, size = self.grid, self.grid.voxel_size
-        index = grid.unravel(self._store.keys)  # integer arithmetic: no world coordinates
-        # The voxel layers whose centres lie in the band, as exact integer bounds.
         first = math.ceil((low - grid.lower[2]) / size - 0.5 - 1e-9)
         last = math.ceil((high - grid.lower[2]) / size - 0.5 - 1e-9)
+        return first, last
+
+    def _checked_columns(self, columns: TensorLike) -> torch.Tensor:
+        """``columns`` as int64 flat column indices, each in ``[0, X * Y)``."""
+        columns = torch.as_tensor(columns, device=self.device)
+        nx, ny, _ = self.grid.shape
+        if columns.dim() != 1 or columns.is_floating_point() or columns.dtype == torch.bool:
+            raise ValueError(
+                f"columns must be 1D integer indices, got {columns.dtype} {columns.shape}"
+            )
+        columns = columns.to(torch.int64)
+        if len(columns) and not (0 <= int(columns.min()) and int(columns.max()) < nx * ny):
+            raise ValueError(f"columns must be flat indices in [0, {nx * ny})")
+        return columns
+
+    def _column_spans(
+        self, columns: torch.Tensor, first: int, last: int
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Per column, where its voxels of layers ``[first, last)`` lie in the sorted keys.
+
+        Returns ``(start, end)``: positions ``[start, end)``. A column's voxels have the
+        contiguous keys ``[col * Z, (col + 1) * Z)`` (keys sort by x, then y, then z), so
+        two binary searches per column find them.
+        """
+        nz = self.grid.shape[2]
+        first = min(max(first, 0), nz)
+        last = min(max(last, first), nz)
+        base = columns[:, None] * nz
+        # Interleaved, the bounds of ascending columns ascend: numpy's search is faster then.
+        bounds = torch.cat([base + first, base + last], 1).view(-1).to(self._store.keys.dtype)
+        found = searchsorted(self._store.keys, bounds)
+        return found[0::2], found[1::2]
+
+    def _band_cells(
+        self,
+        cell: float,
+        ny: int,
+        z_range: tuple[float, float],
+        columns: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Rows of the voxels whose centre z lies in ``[low, high)``, and the cell of each.
+
+        The cell is a flat index of the ``(X, Y)`` plan of ``cell``-sized cells; with
+        ``columns`` (voxel resolution), only those columns' voxels count and the cell
+        is the index into ``columns``.
+        """
+        grid, size = self.grid, self.grid.voxel_size
+        first, last = self._band_layers(z_range)
+        if columns is not None:
+            start, end = self._column_spans(columns, first, last)
+            counts = end - start
+            # Positions start[c], start[c] + 1, ..., end[c] - 1 of every column c, in one go.
+            offsets = (start - counts.cumsum(0) + counts).repeat_interleave(counts)
+            positions = torch.arange(len(offsets), device=self.device) + offsets
+            owner = torch.arange(len(columns), device=self.device).repeat_interleave(counts)
+            return self._store.order[positions], owner
+        index = grid.unravel(self._store.keys)  # integer arithmetic: no world coordinates
         band = ((index[:, 2] >= first) & (index[:, 2] < last)).nonzero().squeeze(1)
         ij = index[band, :2]
         if cell != size:  # binning voxel centres puts each voxel in exactly one cell
             ij = ((ij + 0.5) * (size / cell)).floor().long()
         return self._store.order[band], ij[:, 0] * ny + ij[:, 1]
 
-    def seen_columns(self) -> torch.Tensor:
+    def seen_columns(self, *, columns: TensorLike | None = None) -> torch.Tensor:
         """Bool ``(X, Y)`` at voxel resolution: the columns holding any observed voxel.
 
         What a planner counts as seen (floor included), e.g. for frontiers.
 
+        Args:
+            columns: keyword-only; flat column indices ``i * Y + j`` to evaluate
+                instead of the whole grid (e.g. :meth:`touched_columns`).
+
+        Returns:
+            bool ``(X, Y)``, or ``(len(columns),)`` with ``columns``.
+
+        Raises:
+            ValueError: for columns that are not 1D integers in ``[0, X * Y)``.
+
         Examples:
             >>> SemanticVoxelMap().seen_columns().shape
             torch.Size([320, 320])
+            >>> SemanticVoxelMap().seen_columns(columns=[0, 51200]).tolist()
+            [False, False]
         """
         nx, ny, nz = self.grid.shape
+        if columns is not None:
+            start, end = self._column_spans(self._checked_columns(columns), 0, nz)
+            return end > start
         out = torch.zeros(nx * ny, dtype=torch.bool, device=self.device)
         out[self._store.keys.to(torch.int64) // nz] = True
         return out.view(nx, ny)
@@ -506,6 +608,7 @@ class SemanticVoxelMap:
         min_occupancy: float = 0.0,
         ignore_classes: Sequence[int] = (),
         ignore_above: float = 0.5,
+        columns: TensorLike | None = None,
     ) -> torch.Tensor:
         """2D obstacle grid for navigation: cells holding a voxel in the height band.
 
@@ -520,19 +623,33 @@ class SemanticVoxelMap:
                 pickupable types, which the benchmark's agent walks over.
             ignore_above: a voxel is of an ignored class when that class's
                 probability exceeds this.
+            columns: flat column indices ``i * Y + j`` to evaluate instead of
+                the whole grid, at voxel resolution only; e.g.
+                :meth:`touched_columns`, to keep a full grid up to date for
+                the cost of the columns a frame changed.
 
         Returns:
-            bool ``(X, Y)``, axes as in :meth:`top_down`.
+            bool ``(X, Y)``, axes as in :meth:`top_down`; with ``columns``,
+            ``(len(columns),)``: the same cells of the voxel-resolution grid.
 
         Raises:
-            ValueError: for a cell smaller than a voxel or an empty band.
+            ValueError: for a cell smaller than a voxel, an empty band, or
+                ``columns`` with a ``cell_size`` or not 1D integers in ``[0, X * Y)``.
 
         Examples:
             >>> SemanticVoxelMap().obstacles(cell_size=0.25).shape
             torch.Size([64, 64])
+            >>> SemanticVoxelMap().obstacles(columns=[0, 51200]).tolist()
+            [False, False]
         """
+        if columns is not None:
+            if cell_size is not None:
+                raise ValueError(
+                    f"columns are voxel columns: cell_size must be None, got {cell_size!r}"
+                )
+            columns = self._checked_columns(columns)
         cell, nx, ny = self._plan_cells(cell_size)
-        rows, cells = self._band_cells(cell, ny, z_range)
+        rows, cells = self._band_cells(cell, ny, z_range, columns)
         solid = self._store["stats"][rows, OCCUPANCY] > min_occupancy
         if len(ignore_classes):
             ignored = torch.as_tensor(list(ignore_classes), dtype=torch.int64, device=self.device)
@@ -541,16 +658,19 @@ class SemanticVoxelMap:
                     f"ignore_classes must be in [0, {self.num_classes}), got {ignore_classes!r}"
                 )
             scale = self._scale(self._store["stats"][rows, AGE])
-            values = self._store["values"].index_select(0, rows)
+            values = self._store["values"]
             lo, hi = int(ignored.min()), int(ignored.max()) + 1
             if len(ignored) == hi - lo and len(set(ignored.tolist())) == hi - lo:
-                values = values[:, lo:hi]  # a range of classes (e.g. the pickupables): a view
+                # A range of classes (e.g. the pickupables): gather only its part of the rows.
+                values = values[:, lo:hi].index_select(0, rows)
             else:
-                values = values.index_select(1, ignored)
+                values = values.index_select(0, rows).index_select(1, ignored)
             solid &= values.float().amax(1) * scale <= ignore_above
-        out = torch.zeros(nx * ny, dtype=torch.bool, device=self.device)
+        out = torch.zeros(
+            nx * ny if columns is None else len(columns), dtype=torch.bool, device=self.device
+        )
         out[cells[solid]] = True
-        return out.view(nx, ny)
+        return out.view(nx, ny) if columns is None else out
 
     def crop(self, lower: Sequence[int], upper: Sequence[int]) -> torch.Tensor:
         """Dense class probabilities of the voxel box ``[lower, upper)`` (zeros where unseen).

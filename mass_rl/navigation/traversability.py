@@ -96,16 +96,22 @@ class Traversability:
         )
         self._footprint = _disk_footprint(radius / voxel)
         self._stride = round(stride)
+        half = len(self._footprint) // 2
+        # The footprint's offsets as flat steps in the padded grid of _in_disk, for _in_disk_at.
+        dr, dc = (np.argwhere(self._footprint) - half).T
+        self._padded_steps = dr * (self.grid.shape[1] + 2 * half) + dc
         self.version = 0
         self.reset()
 
     def reset(self) -> None:
         """Forget the obstacles, the blocked edges and the visited cells (a new episode)."""
         shape = self.lattice.shape
+        # The last grids given to update, and their disk tests (_in_disk of each).
         self._obstacles = np.zeros(self.grid.shape[:2], dtype=bool)
         self._map_blocked = np.zeros(shape, dtype=bool)
-        self._visited = np.zeros(shape, dtype=bool)
+        self._seen_columns = np.zeros(self.grid.shape[:2], dtype=bool)
         self._seen = np.zeros(shape, dtype=bool)
+        self._visited = np.zeros(shape, dtype=bool)
         # Edge (a, b)-(a + 1, b) is _blocked_u[a, b]; edge (a, b)-(a, b + 1) is _blocked_v[a, b].
         self._blocked_u = np.zeros((shape[0] - 1, shape[1]), dtype=bool)
         self._blocked_v = np.zeros((shape[0], shape[1] - 1), dtype=bool)
@@ -118,6 +124,9 @@ class Traversability:
         self, obstacles: torch.Tensor | np.ndarray, *, seen: torch.Tensor | np.ndarray | None = None
     ) -> bool:
         """Take a new obstacle grid (it replaces the previous one).
+
+        Only the cells near columns that differ from the previous grids are
+        tested again, so an update that changes a few columns is cheap.
 
         Args:
             obstacles: bool ``(X, Y)`` of the grid's x-y shape, True where a
@@ -135,11 +144,11 @@ class Traversability:
         """
         grid = self._checked(obstacles, "obstacles")
         if seen is not None:
-            self._seen = self._in_disk(self._checked(seen, "seen"))
-        if np.array_equal(grid, self._obstacles):
-            return False
+            seen = self._checked(seen, "seen")
+            self._seen = self._in_disk_after(seen, self._seen_columns, self._seen)
+            self._seen_columns = seen
+        self._map_blocked = self._in_disk_after(grid, self._obstacles, self._map_blocked)
         self._obstacles = grid
-        self._map_blocked = self._in_disk(grid)
         return self._refresh()
 
     def mark_blocked(self, cell: Cell, neighbour: Cell) -> None:
@@ -238,6 +247,40 @@ class Traversability:
             hits |= padded[rows, c0 + dc : c0 + dc + stride * (nc - 1) + 1 : stride]
         return hits
 
+    def _in_disk_after(self, grid: np.ndarray, old: np.ndarray, hits: np.ndarray) -> np.ndarray:
+        """``_in_disk(grid)``, given ``hits = _in_disk(old)``: only cells near changes are redone.
+
+        A new array whenever something changed (``hits`` is never written: views of
+        it may have been handed out).
+        """
+        changed = np.flatnonzero(grid != old)
+        if not len(changed):
+            return hits
+        cells = self._cells_near(changed)
+        # Gathering the footprint cell by cell costs about 3x the full test's strided ORs
+        # per cell: beyond a quarter of the cells the full test is cheaper.
+        if len(cells) > hits.size // 4:
+            return self._in_disk(grid)
+        hits = hits.copy()
+        hits.flat[cells] = self._in_disk_at(grid, cells)
+        return hits
+
+    def _cells_near(self, columns: np.ndarray) -> np.ndarray:
+        """Flat lattice cells whose disk may hold one of the flat ``columns`` (a superset)."""
+        half, (nr, nc) = len(self._footprint) // 2, self.lattice.shape
+        i, j = np.divmod(columns, self.grid.shape[1])
+        rows = _lattice_near(i, self._rows[0], self._stride, half, nr)
+        cols = _lattice_near(j, self._cols[0], self._stride, half, nc)
+        return np.unique(rows[:, :, None] * nc + cols[:, None, :])
+
+    def _in_disk_at(self, grid: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """``_in_disk(grid)`` at the flat lattice ``cells`` only."""
+        half = len(self._footprint) // 2
+        padded = np.pad(grid, half)
+        a, b = np.divmod(cells, self.lattice.shape[1])
+        corners = (self._rows[a] + half) * padded.shape[1] + self._cols[b] + half
+        return padded.ravel()[corners[:, None] + self._padded_steps].any(1)
+
     def _edge(self, cell: Cell, neighbour: Cell) -> tuple[np.ndarray, tuple[int, int]]:
         """The blocked-edge array and index of the edge between two 4-neighbours."""
         (a0, b0), (a1, b1) = self._index(cell), self._index(neighbour)
@@ -279,6 +322,18 @@ def _disk_footprint(radius: float) -> np.ndarray:
     half = math.ceil(radius + 0.5)
     centres = np.abs(np.arange(-half, half) + 0.5)  # corner to voxel centre, per axis
     return centres[:, None] ** 2 + centres[None, :] ** 2 < radius**2
+
+
+def _lattice_near(index: np.ndarray, first: int, stride: int, half: int, n: int) -> np.ndarray:
+    """``(T, K)``: per voxel ``index`` on one axis, the lattice lines whose footprint may hold it.
+
+    Voxel i lies in the footprint ``[-half, half)`` of lattice line a (at voxel corner
+    ``first + stride * a``) iff ``i - half < first + stride * a <= i + half``: at most
+    ``K = ceil(2 * half / stride)`` consecutive lines, the last one ``top``. Lines off
+    the lattice are clipped to its edge (a superset is fine: those cells are redone).
+    """
+    top = (index + half - first) // stride
+    return (top[:, None] - np.arange(-(-2 * half // stride))).clip(0, n - 1)
 
 
 def _as_numpy(obstacles: torch.Tensor | np.ndarray) -> np.ndarray:

@@ -68,6 +68,16 @@ class Viewpoint:
                 f" got {self.pitch_index!r}"
             )
 
+    def eye(self, *, step: float = GRID_STEP) -> np.ndarray:
+        """``(3,)`` the camera position on this cell, relative frame (standing unless crouching).
+
+        Examples:
+            >>> Viewpoint((2, 0), standing=False).eye().tolist()
+            [0.5, 0.0, 0.9]
+        """
+        height = CAMERA_HEIGHTS[self.standing is not False]
+        return np.array([self.cell[0] * step, self.cell[1] * step, height])
+
     def satisfied_by(self, pose: LatticePose) -> bool:
         """Whether ``pose`` stands on the cell with every constrained heading, pitch and posture."""
         return (

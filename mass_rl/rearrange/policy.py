@@ -9,6 +9,14 @@ falls by the agent) it is picked up again and dropped from another
 viewpoint of the goal; each a bounded number of times. Every disagreement
 ends with an :class:`RearrangementOutcome`.
 
+Objects of one class are easy to confuse, for the map comparison as for
+the benchmark's ``pickup_<T>`` (the nearest visible object of type ``T``).
+So a pickup is made from where the object is nearer than every other
+instance of its class in the map, and a drop that fails also tries the
+goals of the other moves of the class, once each: look-alikes matched
+crosswise still end up where they belong. After the last failed drop the
+object is left where it fell, so that the next fixes start empty-handed.
+
 The policy is written as generators that yield action names and receive the
 observation each action produced (``yield from`` composes the steps), so a
 whole fix reads top to bottom like the procedure above.
@@ -22,8 +30,9 @@ from typing import Literal
 
 import numpy as np
 
-from mass_rl.navigation import PathFollower, viewpoints
+from mass_rl.navigation import PathFollower, Viewpoint, viewpoints
 from mass_rl.rearrange.disagreement import Disagreement
+from mass_rl.rearrange.instances import Instance
 
 __all__ = ["RearrangementOutcome", "RearrangementPolicy", "conflict_free_order"]
 
@@ -121,27 +130,42 @@ class RearrangementPolicy:
         self._obs: Mapping | None = None
         self._attempts = 0  # pickups or toggles tried for the disagreement being fixed
 
-    def run(self, disagreements: Sequence[Disagreement]) -> Generator[str, Mapping, None]:
+    def run(
+        self, disagreements: Sequence[Disagreement], *, instances: Sequence[Instance] = ()
+    ) -> Generator[str, Mapping, None]:
         """Fix ``disagreements`` in :func:`conflict_free_order`.
 
         Call :meth:`observe` with the current observation first. The generator
         yields action names; send it the observation each produced.
         :attr:`outcomes` gets one result per disagreement as each finishes.
+
+        Args:
+            disagreements: what to fix.
+            instances: keyword-only; every instance of the unshuffle map. RoomR's
+                ``pickup_<T>`` takes the nearest visible object of type ``T``, so
+                a pickup is made from where the object is nearer than any
+                other instance of its class.
         """
         self.outcomes = []
         for d in conflict_free_order(disagreements):
             self._attempts = 0
-            status = yield from (self._toggle(d) if d.kind == "openness" else self._move(d))
+            if d.kind == "openness":
+                status = yield from self._toggle(d)
+            else:
+                look_alikes = [o.goal for o in moves_of_class(disagreements, d) if o is not d]
+                status = yield from self._move(d, _rivals(d, instances), look_alikes)
             self.outcomes.append(RearrangementOutcome(d, status, self._attempts))
 
     def observe(self, obs: Mapping) -> None:
         """Give the policy the observation before its first action."""
         self._obs = obs
 
-    def _move(self, d: Disagreement) -> Generator[str, Mapping, Status]:
+    def _move(
+        self, d: Disagreement, rivals: np.ndarray, look_alikes: Sequence[np.ndarray]
+    ) -> Generator[str, Mapping, Status]:
         tried: set = set()
         for _ in range(self.max_attempts):
-            if not (yield from self._go_to(d.current, avoid=tried)):
+            if not (yield from self._go_to(d.current, avoid=tried, rivals=rivals)):
                 return "pickup_failed" if tried else "object_unreachable"
             tried.add(self.follower.target.cell)
             self._attempts += 1
@@ -150,23 +174,39 @@ class RearrangementPolicy:
                 break
         else:
             return "pickup_failed"
-        return (yield from self._place(d))
+        return (yield from self._place(d, look_alikes))
 
-    def _place(self, d: Disagreement) -> Generator[str, Mapping, Status]:
+    def _place(
+        self, d: Disagreement, look_alikes: Sequence[np.ndarray]
+    ) -> Generator[str, Mapping, Status]:
         """Drop the held object at its goal; after a failed drop (the object falls by the
-        agent) pick it up again and try from another viewpoint of the goal."""
-        tried: set = set()
-        for _ in range(self.max_attempts):
-            if not (yield from self._go_to(d.goal, avoid=tried)):
-                return "drop_failed" if tried else "goal_unreachable"
-            tried.add(self.follower.target.cell)
+        agent) pick it up again and try another goal or another viewpoint.
+
+        The goals of the other moves of the class (``look_alikes``) are tried
+        once each after the first failure: two objects that look alike may
+        have been matched crosswise, and the snap only takes an object's own goal.
+        """
+        others = list(enumerate(look_alikes, start=1))
+        goals = [(0, d.goal), *others, *[(0, d.goal)] * (self.max_attempts - 1)]
+        tried: dict[int, set] = {}  # viewpoint cells, per goal
+        dropped = False
+        for attempt, (which, goal) in enumerate(goals):
+            avoid = tried.setdefault(which, set())
+            if not (yield from self._go_to(goal, avoid=avoid)):
+                if attempt == 0:
+                    return "goal_unreachable"
+                continue
+            avoid.add(self.follower.target.cell)
             obs = yield from self._do("drop_held_object_with_snap")
             if _success(obs):
                 return "placed"
+            dropped = True
+            if attempt + 1 == len(goals):
+                break  # leave it where it fell: hands stay free for the next fixes
             obs = yield from self._do(f"pickup_{d.class_name}")
             if not _holds(obs, d):
                 break
-        return "drop_failed"
+        return "drop_failed" if dropped else "goal_unreachable"
 
     def _toggle(self, d: Disagreement) -> Generator[str, Mapping, Status]:
         if not (yield from self._go_to(d.current)):
@@ -175,10 +215,20 @@ class RearrangementPolicy:
         obs = yield from self._do(f"open_by_type_{d.class_name}")
         return "toggled" if _success(obs) else "toggle_failed"
 
-    def _go_to(self, point: np.ndarray, *, avoid: set = frozenset()) -> Actions:
-        """Walk to the nearest viewpoint of ``point`` on a cell not in ``avoid``; arrived?"""
-        views = viewpoints(np.asarray(point, dtype=float), max_distance=self.reach)
+    def _go_to(
+        self, point: np.ndarray, *, avoid: set = frozenset(), rivals: np.ndarray | None = None
+    ) -> Actions:
+        """Walk to the nearest viewpoint of ``point`` on a cell not in ``avoid``; arrived?
+
+        With ``rivals`` (``(R, 3)`` points), viewpoints whose eye is nearer to
+        ``point`` than to every rival come first: the only ones, unless none is.
+        """
+        point = np.asarray(point, dtype=float)
+        views = viewpoints(point, max_distance=self.reach)
         views = [v for v in views if v.cell not in avoid]
+        if rivals is not None and len(rivals):
+            nearest = [v for v in views if _nearer_than_rivals(v, point, rivals)]
+            views = nearest or views
         if not views:
             return False
         self.follower.set_goals(views)
@@ -190,6 +240,23 @@ class RearrangementPolicy:
         """Yield one action; the observation it produced."""
         self._obs = yield action
         return self._obs
+
+
+def moves_of_class(disagreements: Sequence[Disagreement], d: Disagreement) -> list[Disagreement]:
+    """The ``"moved"`` disagreements of ``d``'s class (``d`` included if it is one)."""
+    return [o for o in disagreements if o.kind == "moved" and o.class_index == d.class_index]
+
+
+def _rivals(d: Disagreement, instances: Sequence[Instance]) -> np.ndarray:
+    """``(R, 3)`` centroids of the other unshuffle instances of ``d``'s class."""
+    own = d.match.unshuffle
+    points = [i.centroid for i in instances if i.class_index == d.class_index and i is not own]
+    return np.asarray(points, dtype=float).reshape(-1, 3)
+
+
+def _nearer_than_rivals(view: Viewpoint, point: np.ndarray, rivals: np.ndarray) -> bool:
+    eye = view.eye()
+    return bool(np.linalg.norm(point - eye) < np.linalg.norm(rivals - eye, axis=1).min())
 
 
 def _holds(obs: Mapping, d: Disagreement) -> bool:

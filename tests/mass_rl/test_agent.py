@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
+import torch
 
 from envs import RearrangeSim, split_tasks
-from mass_rl.agent import MassAgent
+from mass_rl.agent import PICKUPABLE, MassAgent
 from mass_rl.evaluation.ground_truth import ground_truth_changes, ground_truth_openables
 from mass_rl.evaluation.runner import run_episode
 from mass_rl.perception import GroundTruthSegmenter
@@ -37,6 +39,54 @@ def test_gt_segmentation_and_oracle_search_put_an_object_back():
     statuses = {fix["status"] for fix in record["fixes"]}
     assert "placed" in statuses
     assert record["failure_missed"] in (0, 1) and record["failure_out_of_time"] == 0
+
+
+class _FullRecomputeAgent(MassAgent):
+    """The agent as it was: each step, the whole map's grids and the full disk test."""
+
+    def reset(self, obs):
+        super().reset(obs)
+        trav = self.traversability
+        trav._in_disk_after = lambda grid, old, hits: trav._in_disk(grid)
+
+    def _update_traversability(self, phase):
+        vmap = self.maps[phase]
+        self.traversability.update(
+            vmap.obstacles(ignore_classes=PICKUPABLE), seen=vmap.seen_columns()
+        )
+
+
+@pytest.mark.parametrize("map_options", [{}, {"carve_free_space": True}])
+def test_incremental_grids_act_exactly_as_the_full_recompute(map_options):
+    """Both phases (a short walkthrough), fed the same observations: the same steps."""
+    options = dict(explore_steps=(15, 15), map_options=map_options)
+    agents = [
+        cls(segmenter=GroundTruthSegmenter(), search=make_search_policy("frontier"), **options)
+        for cls in (MassAgent, _FullRecomputeAgent)
+    ]
+    sim = RearrangeSim(width=64, height=64, privileged=True)
+    try:
+        obs = sim.reset(split_tasks("val")[0].make())
+        for agent in agents:
+            agent.reset(obs)
+        phases = set()
+        for _ in range(40):
+            new, old = agents
+            action = new.act(obs)
+            assert old.act(obs) == action
+            phase = new._phase
+            vmap, (obstacles, seen) = new.maps[phase], new._grids[phase]
+            assert torch.equal(obstacles, vmap.obstacles(ignore_classes=PICKUPABLE))
+            assert torch.equal(seen, vmap.seen_columns())
+            assert np.array_equal(new.traversability.free, old.traversability.free)
+            assert np.array_equal(new.traversability.seen, old.traversability.seen)
+            phases.add(phase)
+            obs, _, done, _ = sim.step(action)
+            if done:
+                break
+    finally:
+        sim.close()
+    assert phases == {0, 1}
 
 
 def test_bad_arguments_are_refused():

@@ -655,3 +655,99 @@ def test_simulator_walkthrough_is_compact_and_puts_the_floor_at_zero():
     low = vmap.centers[:, 2] < 0.03
     assert low.any() and vmap.centers[low, 2].abs().max() < 1e-6  # one floor layer, at z = 0
     assert (vmap.colors >= 0).all() and (vmap.colors <= 1).all()
+
+
+# -- incremental queries: touched columns and per-column obstacles -----------------------------
+def _random_run(seed: int, carve: bool, frames: int = 10):
+    """A map fused frame by frame from jittered views of random boxes; one box goes halfway.
+
+    Yields the map after each frame, with its voxels' keys, counts and occupancy before it.
+    """
+    rng = np.random.default_rng(seed)
+    k = intrinsics()
+    boxes = [WALL, MOVER]
+    for _ in range(4):
+        lo = rng.uniform([0.8, -1.5, 0.0], [2.5, 1.0, 0.8])
+        boxes.append((tuple(lo.tolist()), tuple((lo + rng.uniform(0.1, 0.6, 3)).tolist()), BOX))
+    vmap = SemanticVoxelMap(num_classes=C, carve_free_space=carve)
+    for step in range(frames):
+        jitter = torch.tensor(rng.uniform(-0.05, 0.05, 5), dtype=torch.float32)
+        pose = SIDE_POSE + jitter * torch.tensor([1.0, 1.0, 1.0, 2.0, 2.0])
+        scene = boxes if step < 4 else [b for b in boxes if b is not MOVER]
+        depth, cls = render(pose, k, 64, 64, scene)
+        before = (vmap.keys, vmap.counts, vmap.occupancy)
+        vmap.update(depth, k, pose, class_index=cls)
+        yield vmap, before
+
+
+def _changed_columns(vmap: SemanticVoxelMap, before) -> torch.Tensor:
+    """Columns of the voxels added, deleted, observed (count) or carved (occupancy)."""
+    keys, counts, occupancy = before
+    kept, still = torch.isin(keys, vmap.keys), torch.isin(vmap.keys, keys)
+    differs = (counts[kept] != vmap.counts[still]) | (occupancy[kept] != vmap.occupancy[still])
+    changed = torch.cat([keys[~kept], vmap.keys[~still], keys[kept][differs]])
+    return torch.unique(changed // vmap.grid.shape[2])
+
+
+QUERIES = {  # the obstacle queries kept up to date incrementally
+    "default": {},
+    "ignore": {"ignore_classes": [BOX], "ignore_above": 0.6},
+    "spread": {"ignore_classes": [BOX - 2, BOX]},
+    "occupied": {"min_occupancy": 0.7, "z_range": (0.2, 1.0)},
+}
+
+
+class TestIncrementalQueries:
+    @pytest.mark.parametrize("carve", [False, True])
+    def test_touched_columns_are_the_columns_an_update_changed(self, carve):
+        removed = 0
+        for seed in range(3):
+            for vmap, before in _random_run(seed, carve):
+                touched = vmap.touched_columns()
+                assert touched.dtype == torch.int64
+                assert torch.equal(touched, _changed_columns(vmap, before))
+                removed += int((~torch.isin(before[0], vmap.keys)).sum())
+        assert (removed > 0) == carve, "carving deletes voxels, and their columns count"
+
+    @pytest.mark.parametrize("carve", [False, True])
+    def test_grids_kept_from_touched_columns_equal_the_full_queries(self, carve):
+        for seed in range(3):
+            grids = {name: torch.zeros(320 * 320, dtype=torch.bool) for name in [*QUERIES, "seen"]}
+            for vmap, _ in _random_run(seed, carve):
+                columns = vmap.touched_columns()
+                for name, options in QUERIES.items():
+                    grids[name][columns] = vmap.obstacles(columns=columns, **options)
+                    assert torch.equal(grids[name], vmap.obstacles(**options).view(-1)), name
+                grids["seen"][columns] = vmap.seen_columns(columns=columns)
+                assert torch.equal(grids["seen"], vmap.seen_columns().view(-1))
+            assert grids["default"].any() and grids["seen"].sum() > grids["default"].sum()
+
+    def test_any_columns_in_any_order(self):
+        vmap, _ = list(_random_run(0, carve=True))[-1]
+        full, seen = vmap.obstacles().view(-1), vmap.seen_columns().view(-1)
+        g = torch.Generator().manual_seed(0)
+        near = seen.nonzero().squeeze(1)  # mostly columns holding voxels, some repeated
+        columns = torch.cat([near[torch.randperm(len(near), generator=g)[:500]], near[:50]])
+        columns = torch.cat([columns, torch.randint(0, 320 * 320, (200,), generator=g)])
+        assert torch.equal(vmap.obstacles(columns=columns), full[columns])
+        assert torch.equal(vmap.seen_columns(columns=columns.numpy()), seen[columns])
+        assert vmap.obstacles(columns=torch.arange(0)).shape == (0,)
+        assert torch.equal(vmap.obstacles(columns=torch.arange(320 * 320)), full)
+
+    def test_clear_forgets_the_touched_columns(self):
+        vmap, _ = next(_random_run(0, carve=False))
+        assert len(vmap.touched_columns()) > 0
+        vmap.clear()
+        assert len(vmap.touched_columns()) == 0
+        assert not vmap.seen_columns(columns=torch.arange(320 * 320)).any()
+        assert len(SemanticVoxelMap().touched_columns()) == 0
+
+    def test_bad_columns_are_refused(self):
+        vmap = SemanticVoxelMap(num_classes=C)
+        with pytest.raises(ValueError, match="cell_size"):
+            vmap.obstacles(cell_size=0.25, columns=[0])
+        for bad in ([320 * 320], [-1], [[0, 1]], [0.5], [True]):
+            with pytest.raises(ValueError, match="columns"):
+                vmap.obstacles(columns=bad)
+            with pytest.raises(ValueError, match="columns"):
+                vmap.seen_columns(columns=bad)

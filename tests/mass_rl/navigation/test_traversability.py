@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from scipy.spatial import cKDTree
 
 from envs.scenes.layout import AGENT_RADIUS
 from mass_rl.mapping import VoxelGrid
@@ -173,6 +174,44 @@ class TestEvidence:
         assert trav.version == version, "seeing free floor changes no path"
         trav.update(empty())
         assert trav.is_seen((2, 2)), "seen=None keeps the last seen grid"
+
+
+def disk_reference(trav: Traversability, grid: np.ndarray) -> np.ndarray:
+    """Brute force: the lattice cells whose nearest True column centre is within the radius."""
+    lattice = trav.lattice
+    if not grid.any():
+        return np.zeros(lattice.shape, dtype=bool)
+    points = [lattice.position(lattice.cell(n)) for n in range(lattice.num_nodes)]
+    index = torch.from_numpy(np.argwhere(grid))
+    ij = torch.cat([index, torch.zeros(len(index), 1, dtype=index.dtype)], 1)
+    nearest, _ = cKDTree(GRID.index_to_world(ij)[:, :2].double().numpy()).query(points)
+    return (nearest < AGENT_RADIUS).reshape(lattice.shape)
+
+
+class TestIncrementalUpdates:
+    def test_updates_changing_few_or_many_columns_match_the_full_test(self):
+        trav, rng = Traversability(), np.random.default_rng(0)
+        obstacles, seen = empty(), empty()
+        edges = [
+            (0, 0),
+            (319, 319),
+            (0, 200),
+            (317, 2),
+            (160, 319),
+        ]  # clipped at the lattice's edge
+        for step in range(12):
+            many = step % 4 == 3  # a quarter of the updates redo most cells: the full test
+            for grid in (obstacles, seen):
+                flips = rng.integers(0, 320, size=(3000 if many else rng.integers(1, 30), 2))
+                grid[tuple(flips.T)] ^= True  # adds and removes
+                grid[edges[step % len(edges)]] ^= True
+            before, held = trav.free, trav.seen
+            kept = held.copy()
+            changed = trav.update(torch.from_numpy(obstacles), seen=seen)
+            assert np.array_equal(trav.free, ~disk_reference(trav, obstacles)), step
+            assert np.array_equal(trav.seen, disk_reference(trav, seen)), step
+            assert changed == (not np.array_equal(trav.free, before)), step
+            assert np.array_equal(held, kept), "a mask handed out before is never written"
 
 
 class TestValidation:

@@ -46,19 +46,31 @@ def _step(pose, action):
     return [x, y, z, yaw, pitch]
 
 
-def _run(disagreements, *, pickup_works_at: int, drop_works_at: int = 1, max_attempts=2):
+def _run(
+    disagreements,
+    *,
+    pickup_works_at: int,
+    drop_works_at: int = 1,
+    drop_works_near=None,
+    instances=(),
+    max_attempts=2,
+    poses=None,
+):
     """Drive the policy; pickups (drops) succeed from the ``pickup_works_at``-th
-    (``drop_works_at``-th) try, 1-based."""
+    (``drop_works_at``-th) try, 1-based, drops only within 1.5 m of
+    ``drop_works_near`` if given. ``poses`` collects the pose of every action."""
     policy = RearrangementPolicy(
         PathFollower(LatticePlanner(Traversability())), max_attempts=max_attempts
     )
     obs = {"pose": [0.0, 0.0, 1.5, 0.0, 0.0], "action_success": True, "held": -1}
     policy.observe(obs)
     actions, pickups, drops = [], 0, 0
-    plan = policy.run(disagreements)
+    plan = policy.run(disagreements, instances=instances)
     action = next(plan, None)
     while action is not None:
         actions.append(action)
+        if poses is not None:
+            poses.append(obs["pose"])
         success, held = True, obs["held"]
         if action.startswith("pickup_"):
             pickups += 1
@@ -67,6 +79,8 @@ def _run(disagreements, *, pickup_works_at: int, drop_works_at: int = 1, max_att
         elif action == "drop_held_object_with_snap":
             drops += 1
             success, held = drops >= drop_works_at, -1
+            if drop_works_near is not None:
+                success &= math.dist(obs["pose"][:3], drop_works_near) <= 1.5
         obs = {"pose": _step(obs["pose"], action), "action_success": success, "held": held}
         try:
             action = plan.send(obs)
@@ -102,6 +116,37 @@ def test_a_failed_drop_is_picked_up_and_retried_elsewhere_then_reported():
     policy, actions = _run([moved], pickup_works_at=1, drop_works_at=9)
     assert actions.count("drop_held_object_with_snap") == 2
     assert policy.outcomes[0].status == "drop_failed"
+    assert actions[-1] == "drop_held_object_with_snap", "hands stay free after the last try"
+
+
+def test_a_failed_drop_tries_the_goal_of_a_look_alike_next():
+    """Two mugs matched crosswise: the one picked for ``first`` belongs at ``second``'s goal."""
+    first = _moved((1.0, 0.0, 0.8), (-2.0, 0.5, 0.8))
+    second = _moved((0.0, 2.0, 0.8), (2.5, 2.5, 0.8))
+    poses = []
+    policy, actions = _run(
+        [first, second], pickup_works_at=1, drop_works_near=(2.5, 2.5, 0.8), poses=poses
+    )
+    assert [o.status for o in policy.outcomes] == ["placed", "placed"]
+    drops = [poses[i] for i, a in enumerate(actions) if a == "drop_held_object_with_snap"]
+    assert math.dist(drops[0][:2], (-2.0, 0.5)) <= 1.2, "its own goal first"
+    assert math.dist(drops[1][:2], (2.5, 2.5)) <= 1.2, "then the look-alike's"
+
+
+def test_a_pickup_is_made_nearer_the_object_than_any_other_of_its_class():
+    moved = _moved((1.0, 0.0, 0.8), (-1.0, 0.5, 0.8))
+    rival = _instance((0.5, -0.25, 0.8))  # another mug, between the start and this one
+
+    def pickup_eye(instances):
+        poses = []
+        _, actions = _run([moved], pickup_works_at=1, instances=instances, poses=poses)
+        return np.array(poses[actions.index("pickup_mug")][:3])
+
+    def nearer_the_object(eye):
+        return np.linalg.norm(moved.current - eye) < np.linalg.norm(rival.centroid - eye)
+
+    assert not nearer_the_object(pickup_eye(())), "the nearest viewpoint favours the rival"
+    assert nearer_the_object(pickup_eye([moved.match.unshuffle, rival]))
 
 
 def test_an_object_whose_goal_is_occupied_waits_for_the_occupant():
