@@ -1,7 +1,11 @@
 """Matching instances between the walkthrough and the unshuffle map.
 
-Per class, the Hungarian algorithm (:func:`scipy.optimize.linear_sum_assignment`)
-pairs walkthrough with unshuffle instances at the least total cost: the
+Per pickupable class, instances whose bounding boxes overlap across the maps are
+paired first: an object seen in the same place in both maps stayed put
+(the benchmark moves objects clear of where they were), and pairing it by
+colour alone could hand it to a look-alike across the room. Then the
+Hungarian algorithm (:func:`scipy.optimize.linear_sum_assignment`)
+pairs the other walkthrough and unshuffle instances at the least total cost: the
 appearance cost plus a weak position prior. The appearance cost is
 pluggable (:class:`AppearanceCost`: any callable from two instance lists
 to a cost matrix), so image features can replace the default mean colour
@@ -33,6 +37,7 @@ from typing import Literal, Protocol
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
+from envs.classes import CLASS_KIND
 from mass_rl.rearrange.instances import Instance
 
 __all__ = [
@@ -172,6 +177,14 @@ class InstanceMatcher:
         position_weight: keyword-only; the prior's cost per metre of centroid
             distance (default 0.05: 2 m weigh 0.1, about the colour noise
             between views of one object; 0 matches on appearance alone).
+        in_place_first: keyword-only; for pickupables, first pair the
+            instances whose bounding boxes overlap (within the appearance
+            gate, nearest centroids first): an object seen in the same place
+            in both maps stayed put, whatever the colour noise says; the
+            Hungarian then pairs the rest (default True). Furniture and
+            openables never move: neighbouring drawers' boxes overlap, and an
+            opened door's box grows into its neighbours', so they are left to
+            the Hungarian.
 
     Raises:
         ValueError: for a negative or non-finite ``max_cost``.
@@ -199,6 +212,7 @@ class InstanceMatcher:
         cost: AppearanceCost | None = None,
         max_cost: float | None = 0.5,
         position_weight: float = 0.05,
+        in_place_first: bool = True,
     ):
         if max_cost is not None and not (np.isfinite(max_cost) and max_cost >= 0):
             raise ValueError(f"max_cost must be a finite cost >= 0 or None, got {max_cost!r}")
@@ -209,6 +223,7 @@ class InstanceMatcher:
         self.cost = ColorDistance() if cost is None else cost
         self.max_cost = None if max_cost is None else float(max_cost)
         self.position_weight = float(position_weight)
+        self.in_place_first = bool(in_place_first)
 
     def __call__(
         self, walkthrough: Sequence[Instance], unshuffle: Sequence[Instance]
@@ -251,7 +266,16 @@ class InstanceMatcher:
                 f" got shape {cost.shape}"
             )
         allowed = cost <= self.max_cost if self.max_cost is not None else np.ones(cost.shape, bool)
-        pairs = gated_assignment(cost + self.position_weight * _distances(a, b), allowed)
+        distance = _distances(a, b)
+        pairs = []
+        if self.in_place_first and CLASS_KIND[a[0].class_name] == "pickupable":
+            # Pairs that stayed put, then the Hungarian on the rest.
+            pairs = gated_assignment(distance, allowed & _overlapping(a, b))
+        rows = [r for r in range(len(a)) if r not in {r for r, _ in pairs}]
+        cols = [c for c in range(len(b)) if c not in {c for _, c in pairs}]
+        rest = np.ix_(rows, cols)
+        more = gated_assignment(cost[rest] + self.position_weight * distance[rest], allowed[rest])
+        pairs = sorted(pairs + [(rows[r], cols[c]) for r, c in more])
         matches = [Match(a[r], b[c], float(cost[r, c])) for r, c in pairs]
         left = [
             Unmatched(a[r], "walkthrough", "outnumbered" if allowed[r].any() else "appearance")
@@ -262,6 +286,13 @@ class InstanceMatcher:
             for c in sorted(set(range(len(b))) - {c for _, c in pairs})
         ]
         return matches, left
+
+
+def _overlapping(a: Sequence[Instance], b: Sequence[Instance]) -> np.ndarray:
+    """``(len(a), len(b))`` bool: the bounding boxes share volume (touching is not enough)."""
+    lower_a, upper_a = (np.array([getattr(i, k) for i in a])[:, None] for k in ("lower", "upper"))
+    lower_b, upper_b = (np.array([getattr(i, k) for i in b])[None] for k in ("lower", "upper"))
+    return ((lower_a < upper_b) & (lower_b < upper_a)).all(-1)
 
 
 def _distances(a: Sequence[Instance], b: Sequence[Instance]) -> np.ndarray:

@@ -30,6 +30,7 @@ from typing import Literal
 
 import numpy as np
 
+from envs.sim.world import PITCHES
 from mass_rl.navigation import PathFollower, Viewpoint, viewpoints
 from mass_rl.rearrange.disagreement import Disagreement
 from mass_rl.rearrange.instances import Instance
@@ -203,10 +204,18 @@ class RearrangementPolicy:
             dropped = True
             if attempt + 1 == len(goals):
                 break  # leave it where it fell: hands stay free for the next fixes
-            obs = yield from self._do(f"pickup_{d.class_name}")
-            if not _holds(obs, d):
+            if not (yield from self._pick_up_fallen(d)):
                 break
         return "drop_failed" if dropped else "goal_unreachable"
+
+    def _pick_up_fallen(self, d: Disagreement) -> Generator[str, Mapping, bool]:
+        """Pick a dropped object up again, looking further down until it is in view (it
+        fell at most half a metre ahead: maybe below the view that aimed at its goal)."""
+        obs = yield from self._do(f"pickup_{d.class_name}")
+        while not _holds(obs, d) and _pitch_index(obs) < len(PITCHES) - 1:
+            yield from self._do("look_down")
+            obs = yield from self._do(f"pickup_{d.class_name}")
+        return _holds(obs, d)
 
     def _toggle(self, d: Disagreement) -> Generator[str, Mapping, Status]:
         if not (yield from self._go_to(d.current)):
@@ -257,6 +266,11 @@ def _rivals(d: Disagreement, instances: Sequence[Instance]) -> np.ndarray:
 def _nearer_than_rivals(view: Viewpoint, point: np.ndarray, rivals: np.ndarray) -> bool:
     eye = view.eye()
     return bool(np.linalg.norm(point - eye) < np.linalg.norm(rivals - eye, axis=1).min())
+
+
+def _pitch_index(obs: Mapping) -> int:
+    pitch = float(np.asarray(obs["pose"], dtype=float)[4])
+    return int(np.argmin(np.abs(np.asarray(PITCHES) - pitch)))
 
 
 def _holds(obs: Mapping, d: Disagreement) -> bool:

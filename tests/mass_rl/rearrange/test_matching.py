@@ -46,8 +46,20 @@ class TestPairing:
         near_b, near_a = mug(41, RED), mug(1, (0.86, 0.1, 0.1))
         assert pairs(InstanceMatcher()([a, b], [near_b, near_a])) == [(a, near_a), (b, near_b)]
         # On appearance alone the colour noise decides, and swaps them across the room.
-        alone = InstanceMatcher(position_weight=0.0)([a, b], [near_b, near_a])
-        assert pairs(alone) == [(a, near_b), (b, near_a)]
+        alone = InstanceMatcher(position_weight=0.0, in_place_first=False)
+        assert pairs(alone([a, b], [near_b, near_a])) == [(a, near_b), (b, near_a)]
+
+    def test_an_object_seen_in_place_in_both_maps_pairs_with_itself_first(self, mug):
+        """One bottle stayed, its look-alike moved 3 m; the colours favour the cross pairing."""
+        stayed, moved = mug(0, RED), mug(20, (0.75, 0.1, 0.1))
+        stayed_now, moved_now = mug(1, (0.75, 0.1, 0.1)), mug(80, RED)
+        crosswise = [(stayed, moved_now), (moved, stayed_now)]
+        assert (
+            pairs(InstanceMatcher(in_place_first=False)([stayed, moved], [stayed_now, moved_now]))
+            == crosswise
+        )
+        result = InstanceMatcher()([stayed, moved], [stayed_now, moved_now])
+        assert pairs(result) == [(stayed, stayed_now), (moved, moved_now)]
 
     def test_the_prior_is_too_weak_to_keep_a_moved_object_from_itself(self, mug):
         red, blue = mug(0, RED), mug(10, BLUE)

@@ -55,16 +55,19 @@ def _run(
     instances=(),
     max_attempts=2,
     poses=None,
+    fallen_below_view=False,
 ):
     """Drive the policy; pickups (drops) succeed from the ``pickup_works_at``-th
     (``drop_works_at``-th) try, 1-based, drops only within 1.5 m of
-    ``drop_works_near`` if given. ``poses`` collects the pose of every action."""
+    ``drop_works_near`` if given, and with ``fallen_below_view`` a dropped
+    object is picked up only looking 60 degrees down. ``poses`` collects the
+    pose of every action."""
     policy = RearrangementPolicy(
         PathFollower(LatticePlanner(Traversability())), max_attempts=max_attempts
     )
     obs = {"pose": [0.0, 0.0, 1.5, 0.0, 0.0], "action_success": True, "held": -1}
     policy.observe(obs)
-    actions, pickups, drops = [], 0, 0
+    actions, pickups, drops, fallen = [], 0, 0, False
     plan = policy.run(disagreements, instances=instances)
     action = next(plan, None)
     while action is not None:
@@ -75,12 +78,16 @@ def _run(
         if action.startswith("pickup_"):
             pickups += 1
             success = pickups >= pickup_works_at
+            if fallen and fallen_below_view:
+                success &= obs["pose"][4] > math.radians(59)
             held = CLASS_INDEX[action.removeprefix("pickup_")] if success else -1
+            fallen &= not success
         elif action == "drop_held_object_with_snap":
             drops += 1
             success, held = drops >= drop_works_at, -1
             if drop_works_near is not None:
                 success &= math.dist(obs["pose"][:3], drop_works_near) <= 1.5
+            fallen = not success
         obs = {"pose": _step(obs["pose"], action), "action_success": success, "held": held}
         try:
             action = plan.send(obs)
@@ -117,6 +124,15 @@ def test_a_failed_drop_is_picked_up_and_retried_elsewhere_then_reported():
     assert actions.count("drop_held_object_with_snap") == 2
     assert policy.outcomes[0].status == "drop_failed"
     assert actions[-1] == "drop_held_object_with_snap", "hands stay free after the last try"
+
+
+def test_a_fallen_object_out_of_view_is_picked_up_looking_down():
+    moved = _moved((1.0, 0.0, 0.8), (-1.0, 0.5, 1.6))  # a high goal: the view aims up
+    policy, actions = _run([moved], pickup_works_at=1, drop_works_at=2, fallen_below_view=True)
+    assert policy.outcomes[0].status == "placed"
+    first = actions.index("drop_held_object_with_snap")
+    looks = actions[first:].index("drop_held_object_with_snap", 1)
+    assert "look_down" in actions[first : first + looks], "it looked down for the fallen object"
 
 
 def test_a_failed_drop_tries_the_goal_of_a_look_alike_next():
