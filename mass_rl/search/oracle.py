@@ -11,11 +11,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from dataclasses import replace
 
 import numpy as np
 
 from envs.sim.world import VISIBILITY_DISTANCE
-from mass_rl.navigation import Viewpoint, viewpoints
+from mass_rl.navigation import LatticePose, Viewpoint, viewpoints
 from mass_rl.search.budget import PHASES, check_phase
 from mass_rl.search.policy import Goal, SearchContext, SearchPolicy
 
@@ -29,9 +30,10 @@ class OracleSearchPolicy(SearchPolicy):
 
     Each target is a 3D point; its goals are :func:`~mass_rl.navigation.viewpoints`
     of it. At every call, first every target one of whose viewpoints the
-    agent's pose satisfies is marked visited (the follower has arrived
-    there); then the unvisited target with the shortest path from the agent
-    to any of its viewpoints is chosen. Targets with no reachable viewpoint
+    agent's pose satisfies in some heading is marked visited (the follower
+    has arrived there, and the agent may have looked around since); then
+    the unvisited target with the shortest path from the agent to any of
+    its viewpoints is chosen. Targets with no reachable viewpoint
     are passed over; ``[]`` once no target is left to go to.
 
     Args:
@@ -113,7 +115,7 @@ class OracleSearchPolicy(SearchPolicy):
         """Mark the targets the pose has reached, then the nearest unvisited one's viewpoints."""
         views, visited = self._views[context.phase], self._visited[context.phase]
         visited.update(
-            k for k, target in enumerate(views) if any(v.satisfied_by(context.pose) for v in target)
+            k for k, target in enumerate(views) if any(_reached(v, context.pose) for v in target)
         )
         moves = {
             k: _moves_to(target, context) for k, target in enumerate(views) if k not in visited
@@ -125,6 +127,12 @@ class OracleSearchPolicy(SearchPolicy):
 
     def _forget_visits(self) -> None:
         self._visited: dict[int, set[int]] = {phase: set() for phase in PHASES}
+
+
+def _reached(view: Viewpoint, pose: LatticePose) -> bool:
+    """``view`` satisfied in any heading: on arrival the agent looks around (turning away
+    from the view's heading) before it asks for the next goal."""
+    return replace(view, yaw_index=None).satisfied_by(pose)
 
 
 def _checked_points(points: Sequence[Sequence[float]], phase) -> np.ndarray:

@@ -35,11 +35,15 @@ def test_targets_are_visited_nearest_first(open_room, at):
     assert ask(policy, open_room, pose_at(second[-1])) == [], "all visited: nothing left"
 
 
-def test_standing_on_the_cell_with_the_wrong_heading_is_no_visit(open_room, at):
-    policy = oracle({0: [NEAR]})
-    view = ask(policy, open_room, at((7, 7)))[0]
-    wrong_heading = LatticePose(view.cell, (view.yaw_index + 2) % 4, view.pitch_index, True)
-    assert ask(policy, open_room, wrong_heading) == viewpoints(NEAR)
+def test_a_visit_counts_in_any_heading_but_not_in_another_posture_or_pitch(open_room, at):
+    """On arrival the agent looks around (turning away) before it asks for the next goal."""
+    view = ask(oracle({0: [NEAR]}), open_room, at((7, 7)))[0]
+    turned = LatticePose(view.cell, (view.yaw_index + 3) % 4, view.pitch_index, view.standing)
+    assert ask(oracle({0: [NEAR]}), open_room, turned) == []
+    other_posture = LatticePose(view.cell, view.yaw_index, view.pitch_index, not view.standing)
+    other_pitch = LatticePose(view.cell, view.yaw_index, (view.pitch_index + 2) % 4, view.standing)
+    for pose in (other_posture, other_pitch):
+        assert ask(oracle({0: [NEAR]}), open_room, pose) == viewpoints(NEAR)
 
 
 def test_unreachable_targets_are_passed_over(room, at):
