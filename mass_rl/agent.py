@@ -212,7 +212,9 @@ class MassAgent:
         self.detection = self.detector(self.maps[0], self.maps[1])
         self.rearranger.observe(self._obs)
         yield from self.rearranger.run(
-            self.detection.disagreements, instances=self.detection.unshuffle.instances
+            self.detection.disagreements,
+            instances=self.detection.unshuffle.instances,
+            vmap=self.maps[1],
         )
         while True:
             yield "done"

@@ -703,6 +703,43 @@ class SemanticVoxelMap:
         )
         return out.T.reshape(self.num_classes, dx, dy, dz)
 
+    def occupied(self, points: TensorLike, *, min_occupancy: float = 0.25) -> torch.Tensor:
+        """Whether each world point lies in a stored voxel of occupancy above ``min_occupancy``.
+
+        What a ray test through the map asks (points outside the grid are free).
+
+        Args:
+            points: ``(N, 3)`` world points, metres.
+            min_occupancy: keyword-only; the occupancy a voxel must exceed
+                (default 0.25: one frame that saw it occupied gives 0.5, and
+                free-space carving halves it per frame that sees through it).
+
+        Returns:
+            bool ``(N,)``.
+
+        Raises:
+            ValueError: for points not of shape ``(N, 3)``.
+
+        Examples:
+            >>> vmap = SemanticVoxelMap(num_classes=2)
+            >>> k = torch.tensor([[1.0, 0, 0.5], [0, 1, 0.5], [0, 0, 1]])
+            >>> _ = vmap.update(torch.ones(1, 1), k, torch.tensor([0.0, 0, 1, 0, 0]))
+            >>> hit = vmap.centers[0].tolist()  # the voxel one pixel saw, 1 m ahead
+            >>> vmap.occupied([hit, [0.5, 0.0, 1.0]]).tolist()
+            [True, False]
+        """
+        points = torch.as_tensor(points, dtype=torch.float32, device=self.device)
+        if points.dim() != 2 or points.shape[1] != 3:
+            raise ValueError(f"points must have shape (N, 3), got {tuple(points.shape)}")
+        index = self.grid.world_to_index(points)
+        inside = self.grid.contains_index(index)
+        keys = self.grid.ravel(index.clamp(min=0)).to(self.grid.key_dtype)
+        if not self._store.size:
+            return torch.zeros(len(points), dtype=torch.bool, device=self.device)
+        rows, found = self._store.find(keys)
+        occupancy = self._store["stats"][rows.clamp(max=self._store.size - 1), OCCUPANCY]
+        return inside & found & (occupancy > min_occupancy)
+
     def class_voxels(
         self, class_index: int, *, threshold: float = 0.0, world: bool = False
     ) -> torch.Tensor:

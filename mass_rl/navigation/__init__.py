@@ -27,7 +27,7 @@ from mass_rl.navigation.follower import PathFollower
 from mass_rl.navigation.lattice import Cell, Lattice, LatticePose
 from mass_rl.navigation.planner import LatticePath, LatticePlanner
 from mass_rl.navigation.traversability import Traversability
-from mass_rl.navigation.viewpoints import Viewpoint, viewpoints
+from mass_rl.navigation.viewpoints import Viewpoint, in_sight, viewpoints
 
 __all__ = [
     "Cell",
@@ -38,5 +38,6 @@ __all__ = [
     "PathFollower",
     "Traversability",
     "Viewpoint",
+    "in_sight",
     "viewpoints",
 ]

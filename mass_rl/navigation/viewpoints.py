@@ -5,8 +5,9 @@ within 1.5 m of the camera (``envs.sim.world.VISIBILITY_DISTANCE``).
 :func:`viewpoints` lists, for a target point, the cells from which some pose
 meets the distance and has the point in view, each with the pose that puts
 it nearest the image centre; the planner then goes to the nearest reachable
-one. Occlusion is not tested: a viewpoint says where the point *could* be
-seen from if nothing stands in between.
+one. :func:`viewpoints` does not test occlusion: a viewpoint says where the
+point *could* be seen from if nothing stands in between; :func:`in_sight`
+tests that against a map.
 """
 
 from __future__ import annotations
@@ -20,9 +21,10 @@ import numpy as np
 from envs.scenes.layout import GRID_STEP
 from envs.sim.camera import NEAR, Camera
 from envs.sim.world import CAMERA_HEIGHTS, PITCHES, VISIBILITY_DISTANCE
+from mass_rl.mapping import SemanticVoxelMap
 from mass_rl.navigation.lattice import Cell, LatticePose
 
-__all__ = ["Viewpoint", "viewpoints"]
+__all__ = ["Viewpoint", "in_sight", "viewpoints"]
 
 _POSTURES = (True, False)  # standing, crouching: the order of preference
 
@@ -142,6 +144,48 @@ def viewpoints(
                 found.append(Viewpoint(tuple(cell), int(yaw), int(pitch), standing))
                 break
     return found
+
+
+def in_sight(
+    vmap: SemanticVoxelMap,
+    views: Sequence[Viewpoint],
+    point: Sequence[float],
+    *,
+    clearance: float = 0.1,
+    step: float = GRID_STEP,
+) -> np.ndarray:
+    """Which views see ``point`` past the map's occupied voxels (a ray test through the map).
+
+    The segment from each view's eye to the point is sampled every half
+    voxel; a view is clear when no sample but those within ``clearance`` of
+    the point (the target's own voxels and what it stands on) lies in an
+    occupied voxel. Unseen space counts as free, as everywhere in navigation.
+
+    Args:
+        vmap: the map to test against, in the same relative frame as ``point``.
+        views: the candidate viewpoints.
+        point: ``(x, y, z)``, metres.
+        clearance: keyword-only; metres before the point that are not tested.
+        step: keyword-only; lattice spacing, metres.
+
+    Returns:
+        bool ``(len(views),)``.
+
+    Examples:
+        >>> from mass_rl.mapping import SemanticVoxelMap
+        >>> in_sight(SemanticVoxelMap(), [Viewpoint((0, 0))], (1.0, 0.0, 0.5)).tolist()
+        [True]
+    """
+    target = np.asarray(point, dtype=np.float64)
+    eyes = np.array([v.eye(step=step) for v in views]).reshape(-1, 3)
+    length = np.linalg.norm(target - eyes, axis=1)
+    samples = max(1, math.ceil(length.max(initial=0.0) / (vmap.grid.voxel_size / 2)))
+    # Fractions along each segment, stopping ``clearance`` short of the point.
+    reach = np.clip(1.0 - clearance / np.maximum(length, 1e-9), 0.0, 1.0)
+    fractions = np.linspace(0.0, 1.0, samples)[None] * reach[:, None]
+    points = eyes[:, None] + fractions[..., None] * (target - eyes)[:, None]
+    blocked = vmap.occupied(points.reshape(-1, 3)).numpy().reshape(len(eyes), samples)
+    return ~blocked.any(axis=1)
 
 
 def _cells_within(xy: np.ndarray, distance: float, step: float) -> np.ndarray:

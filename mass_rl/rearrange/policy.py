@@ -15,7 +15,10 @@ So a pickup is made from where the object is nearer than every other
 instance of its class in the map, and a drop that fails also tries the
 goals of the other moves of the class, once each: look-alikes matched
 crosswise still end up where they belong. After the last failed drop the
-object is left where it fell, so that the next fixes start empty-handed.
+object is carried back to where it was found and dropped there: should it
+snap (``"returned"``), it had been in place all along and the disagreement
+was false; otherwise it is left there, so that the next fixes start
+empty-handed.
 
 The policy is written as generators that yield action names and receive the
 observation each action produced (``yield from`` composes the steps), so a
@@ -31,7 +34,8 @@ from typing import Literal
 import numpy as np
 
 from envs.sim.world import PITCHES
-from mass_rl.navigation import PathFollower, Viewpoint, viewpoints
+from mass_rl.mapping import SemanticVoxelMap
+from mass_rl.navigation import PathFollower, Viewpoint, in_sight, viewpoints
 from mass_rl.rearrange.disagreement import Disagreement
 from mass_rl.rearrange.instances import Instance
 
@@ -39,6 +43,7 @@ __all__ = ["RearrangementOutcome", "RearrangementPolicy", "conflict_free_order"]
 
 Status = Literal[
     "placed",
+    "returned",
     "drop_failed",
     "pickup_failed",
     "object_unreachable",
@@ -57,7 +62,9 @@ class RearrangementOutcome:
     Args:
         disagreement: what was to be fixed.
         status: ``"placed"`` / ``"toggled"`` when the simulator reported
-            success; otherwise the step that failed.
+            success; ``"returned"`` when the object snapped back where it
+            was found (it was in place: a false disagreement); otherwise the
+            step that failed.
         attempts: pickups (or toggles) tried.
     """
 
@@ -129,10 +136,15 @@ class RearrangementPolicy:
         self.reach = float(reach)
         self.outcomes: list[RearrangementOutcome] = []
         self._obs: Mapping | None = None
+        self._sight_map: SemanticVoxelMap | None = None
         self._attempts = 0  # pickups or toggles tried for the disagreement being fixed
 
     def run(
-        self, disagreements: Sequence[Disagreement], *, instances: Sequence[Instance] = ()
+        self,
+        disagreements: Sequence[Disagreement],
+        *,
+        instances: Sequence[Instance] = (),
+        vmap: SemanticVoxelMap | None = None,
     ) -> Generator[str, Mapping, None]:
         """Fix ``disagreements`` in :func:`conflict_free_order`.
 
@@ -146,8 +158,12 @@ class RearrangementPolicy:
                 ``pickup_<T>`` takes the nearest visible object of type ``T``, so
                 a pickup is made from where the object is nearer than any
                 other instance of its class.
+            vmap: keyword-only; the current map: viewpoints whose line of sight
+                to the object or goal crosses its occupied voxels come last
+                (:func:`~mass_rl.navigation.in_sight`).
         """
         self.outcomes = []
+        self._sight_map = vmap
         for d in conflict_free_order(disagreements):
             self._attempts = 0
             if d.kind == "openness":
@@ -195,18 +211,33 @@ class RearrangementPolicy:
             avoid = tried.setdefault(which, set())
             if not (yield from self._go_to(goal, avoid=avoid)):
                 if attempt == 0:
-                    return "goal_unreachable"
+                    break
                 continue
             avoid.add(self.follower.target.cell)
             obs = yield from self._do("drop_held_object_with_snap")
             if _success(obs):
                 return "placed"
             dropped = True
-            if attempt + 1 == len(goals):
-                break  # leave it where it fell: hands stay free for the next fixes
-            if not (yield from self._pick_up_fallen(d)):
+            if attempt + 1 == len(goals) or not (yield from self._pick_up_fallen(d)):
                 break
+        if (yield from self._put_back(d)):
+            return "returned"
+        if _holding(self._obs):  # let go here: the next fixes need free hands
+            yield from self._do("drop_held_object_with_snap")
         return "drop_failed" if dropped else "goal_unreachable"
+
+    def _put_back(self, d: Disagreement) -> Generator[str, Mapping, bool]:
+        """Drop the object where it was picked up; did it snap there?
+
+        It snaps only at its own goal: so when a flagged object was in place
+        all along (a false disagreement), this undoes the pickup instead of
+        leaving it misplaced by the agent.
+        """
+        if not (_holding(self._obs) or (yield from self._pick_up_fallen(d))):
+            return False
+        if not (yield from self._go_to(d.current)):
+            return False
+        return _success((yield from self._do("drop_held_object_with_snap")))
 
     def _pick_up_fallen(self, d: Disagreement) -> Generator[str, Mapping, bool]:
         """Pick a dropped object up again, looking further down until it is in view (it
@@ -229,21 +260,27 @@ class RearrangementPolicy:
     ) -> Actions:
         """Walk to the nearest viewpoint of ``point`` on a cell not in ``avoid``; arrived?
 
-        With ``rivals`` (``(R, 3)`` points), viewpoints whose eye is nearer to
-        ``point`` than to every rival come first: the only ones, unless none is.
+        Viewpoints are tried in tiers, each only if no viewpoint of the tiers
+        before it can be reached: with ``rivals`` (``(R, 3)`` points), those
+        nearer to ``point`` than to every rival come first (a pickup takes the
+        nearest object of the type); within that, those in sight of it in the
+        run's map (if any).
         """
         point = np.asarray(point, dtype=float)
-        views = viewpoints(point, max_distance=self.reach)
-        views = [v for v in views if v.cell not in avoid]
+        views = [v for v in viewpoints(point, max_distance=self.reach) if v.cell not in avoid]
+        rank = np.zeros(len(views), dtype=int)
         if rivals is not None and len(rivals):
-            nearest = [v for v in views if _nearer_than_rivals(v, point, rivals)]
-            views = nearest or views
-        if not views:
-            return False
-        self.follower.set_goals(views)
-        while (action := self.follower.act(self._obs)) is not None:
-            yield from self._do(action)
-        return self.follower.arrived
+            rank += 2 * np.array([_nearer_than_rivals(v, point, rivals) for v in views], int)
+        if self._sight_map is not None and views:
+            rank += in_sight(self._sight_map, views, point)
+        for tier in sorted(set(rank.tolist()), reverse=True):
+            goals = [v for v, r in zip(views, rank, strict=True) if r == tier]
+            self.follower.set_goals(goals)
+            while (action := self.follower.act(self._obs)) is not None:
+                yield from self._do(action)
+            if self.follower.arrived:
+                return True
+        return False
 
     def _do(self, action: str) -> Generator[str, Mapping, Mapping]:
         """Yield one action; the observation it produced."""
@@ -271,6 +308,10 @@ def _nearer_than_rivals(view: Viewpoint, point: np.ndarray, rivals: np.ndarray) 
 def _pitch_index(obs: Mapping) -> int:
     pitch = float(np.asarray(obs["pose"], dtype=float)[4])
     return int(np.argmin(np.abs(np.asarray(PITCHES) - pitch)))
+
+
+def _holding(obs: Mapping) -> bool:
+    return int(np.asarray(obs["held"]).reshape(())) >= 0
 
 
 def _holds(obs: Mapping, d: Disagreement) -> bool:

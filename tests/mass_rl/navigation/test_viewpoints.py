@@ -7,10 +7,12 @@ import math
 
 import numpy as np
 import pytest
+import torch
 
 from envs.sim.camera import Camera
 from envs.sim.world import CAMERA_HEIGHTS, PITCHES, VISIBILITY_DISTANCE
-from mass_rl.navigation import LatticePose, Viewpoint, viewpoints
+from mass_rl.mapping import SemanticVoxelMap
+from mass_rl.navigation import LatticePose, Viewpoint, in_sight, viewpoints
 
 CAMERA = Camera(224, 224, 90.0)  # the benchmark camera
 
@@ -108,3 +110,28 @@ class TestViewpoint:
     def test_bad_fields_are_refused(self, kwargs, match):
         with pytest.raises(ValueError, match=match):
             Viewpoint(**kwargs)
+
+
+class TestInSight:
+    @pytest.fixture
+    def walled(self):
+        """A map that saw a wall across x = 1 m (2 m wide, 0 to 2 m high)."""
+        vmap = SemanticVoxelMap()
+        k = torch.tensor([[20.0, 0, 19.5], [0, 20, 19.5], [0, 0, 1]])
+        vmap.update(torch.ones(40, 40), k, torch.tensor([0.0, 0.0, 1.0, 0.0, 0.0]))
+        return vmap
+
+    def test_a_wall_between_the_eye_and_the_point_blocks_the_view(self, walled):
+        views = [Viewpoint((0, 0), standing=True), Viewpoint((0, 0), standing=False)]
+        assert in_sight(walled, views, (2.0, 0.0, 1.0)).tolist() == [False, False]
+        assert in_sight(walled, views, (0.75, 0.0, 1.0)).tolist() == [True, True]
+
+    def test_the_voxels_next_to_the_point_do_not_count(self, walled):
+        """A point on the wall's face is seen: its own surface lies within the clearance."""
+        on_face = (1.01, 0.0, 1.0)  # in the wall voxels (x in [1.0, 1.05))
+        assert in_sight(walled, [Viewpoint((0, 0))], on_face).tolist() == [True]
+        assert in_sight(walled, [Viewpoint((0, 0))], on_face, clearance=0.0).tolist() == [False]
+
+    def test_an_empty_map_hides_nothing(self):
+        views = [Viewpoint((u, 0)) for u in range(3)]
+        assert in_sight(SemanticVoxelMap(), views, (2.0, 1.0, 0.3)).all()

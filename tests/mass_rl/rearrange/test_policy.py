@@ -120,10 +120,20 @@ def test_a_failed_drop_is_picked_up_and_retried_elsewhere_then_reported():
     assert policy.outcomes[0].status == "placed"
     first = actions.index("drop_held_object_with_snap")
     assert actions[first + 1] == "pickup_mug", "it picks the fallen object up at once"
-    policy, actions = _run([moved], pickup_works_at=1, drop_works_at=9)
-    assert actions.count("drop_held_object_with_snap") == 2
-    assert policy.outcomes[0].status == "drop_failed"
+    poses = []
+    policy, actions = _run([moved], pickup_works_at=1, drop_works_at=9, poses=poses)
+    drops = [poses[i] for i, a in enumerate(actions) if a == "drop_held_object_with_snap"]
+    assert len(drops) == 3 and policy.outcomes[0].status == "drop_failed"
+    assert math.dist(drops[-1][:2], (1.0, 0.0)) <= 1.2, "last, where it was found"
     assert actions[-1] == "drop_held_object_with_snap", "hands stay free after the last try"
+
+
+def test_an_object_that_was_in_place_all_along_is_put_back():
+    """A false disagreement: the object snaps only where it was found, its own goal."""
+    moved = _moved((2.0, 0.0, 0.8), (-1.5, 0.5, 0.8))
+    policy, actions = _run([moved], pickup_works_at=1, drop_works_near=(2.0, 0.0, 0.8))
+    assert policy.outcomes[0].status == "returned"
+    assert actions.count("drop_held_object_with_snap") == 3, "two tries at the goal first"
 
 
 def test_a_fallen_object_out_of_view_is_picked_up_looking_down():
