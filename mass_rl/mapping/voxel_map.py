@@ -220,7 +220,7 @@ class SemanticVoxelMap:
             >>> vmap.touched_columns().tolist()  # columns (200, 159) and (200, 160)
             [64159, 64160]
         """
-        return self._touched
+        return torch.unique(self._touched.to(torch.int64) // self.grid.shape[2])
 
     @property
     def num_voxels(self) -> int:
@@ -350,12 +350,10 @@ class SemanticVoxelMap:
         )
         rows = self._store.rows(frame.keys)
         self._fuse(rows, frame, colors)
-        nz = self.grid.shape[2]
-        touched = torch.unique_consecutive(frame.keys.to(torch.int64) // nz)  # keys ascend
+        # The keys this frame changed; touched_columns() turns them into columns on demand.
+        self._touched = frame.keys
         if self.carve_free_space:
-            carved = self._carve(depth, intrinsics, pose, rows)
-            touched = torch.cat([touched, carved.to(torch.int64) // nz]).unique()
-        self._touched = touched
+            self._touched = torch.cat([frame.keys, self._carve(depth, intrinsics, pose, rows)])
         return len(rows)
 
     def _pixel_colors(
