@@ -20,7 +20,8 @@ from mass_rl.evaluation.show_map import draw_top_down
 
 __all__ = ["save_agent_figure"]
 
-FIX_COLORS = {"placed": "limegreen", "toggled": "limegreen"}  # other statuses: red
+# Other statuses: red. "returned": snapped back where it was found (a false disagreement).
+FIX_COLORS = {"placed": "limegreen", "toggled": "limegreen", "returned": "orange"}
 MARGIN = 0.75  # metres of the view beyond what the maps saw
 
 
@@ -109,6 +110,7 @@ def _legend() -> list:
     return [
         Line2D([], [], color="limegreen", lw=2, marker=">", label="moved: fixed (now -> goal)"),
         Line2D([], [], color="red", lw=2, marker=">", label="moved: fix failed / not reached"),
+        Line2D([], [], color="orange", lw=2, marker=">", label="moved: put back (was in place)"),
         Line2D([], [], color="red", marker="s", mfc="none", ls="", label="openable changed"),
         Line2D([], [], color="black", marker="x", ls="", label="instance in one map only"),
         Line2D([], [], color="black", marker="$1$", ls="", label="matched instance number"),
