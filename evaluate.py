@@ -123,11 +123,10 @@ def _build_mass(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
     search = dict(agent_cfg.search)
     name = search.pop("name")
     if name == "oracle":  # the "GT Semantic Search" ablation: where the changed things are
-        doors = [o.position for o in opened]
-        search["targets"] = {
-            0: [m.goal_position for m in moved] + doors,
-            1: [m.current_position for m in moved] + doors,
-        }
+        # Both places of each moved object in both phases: each map then also sees the
+        # other phase's place empty, the evidence a move needs.
+        places = [m.goal_position for m in moved] + [m.current_position for m in moved]
+        search["targets"] = {phase: places + [o.position for o in opened] for phase in (0, 1)}
     perception = agent_cfg.perception
     segmenter = (
         GroundTruthSegmenter()

@@ -270,6 +270,21 @@ def test_mass_agent_configs_and_which_need_privileged_observations():
         assert spec.needs_privileged(cfg.agent) is privileged
 
 
+def test_the_oracle_targets_both_places_of_each_moved_object_in_both_phases():
+    from envs import split_tasks
+    from evaluate import _build_mass
+    from mass_rl.evaluation.ground_truth import ground_truth_changes, ground_truth_openables
+
+    key = split_tasks("val")[0]
+    task = key.make()
+    agent = _build_mass(None, task, key, _compose(["agent=mass", "search=oracle"]).agent)
+    moved, opened = ground_truth_changes(task), ground_truth_openables(task)
+    places = [m.goal_position for m in moved] + [m.current_position for m in moved]
+    expected = np.array(places + [o.position for o in opened])
+    for phase in (0, 1):
+        np.testing.assert_allclose(agent.search.targets[phase], expected)
+
+
 def test_mass_agent_evaluates_and_records_what_it_found(tmp_path):
     cfg = _compose(
         [

@@ -95,12 +95,18 @@ class OracleSearchPolicy(SearchPolicy):
                 f" got {type(targets).__name__}"
             )
         points = {check_phase(phase): _checked_points(ps, phase) for phase, ps in targets.items()}
+        self._targets = {phase: points.get(phase, np.zeros((0, 3))) for phase in PHASES}
         # Viewpoints once per target: they depend on the point only, not on the map.
         self._views: dict[int, list[list[Viewpoint]]] = {
             phase: [viewpoints(p, max_distance=self.max_distance) for p in points.get(phase, [])]
             for phase in PHASES
         }
         self._forget_visits()
+
+    @property
+    def targets(self) -> dict[int, np.ndarray]:
+        """Phase -> ``(K, 3)`` target points (a copy)."""
+        return {phase: points.copy() for phase, points in self._targets.items()}
 
     def reset(self, *, seed: int) -> None:
         """Start an episode: as :meth:`SearchPolicy.reset`, and forget the visits (targets stay).
