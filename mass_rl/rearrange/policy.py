@@ -169,7 +169,7 @@ class RearrangementPolicy:
             if d.kind == "openness":
                 status = yield from self._toggle(d)
             else:
-                look_alikes = [o.goal for o in moves_of_class(disagreements, d) if o is not d]
+                look_alikes = [o.goal for o in _moves_of_class(disagreements, d) if o is not d]
                 status = yield from self._move(d, _rivals(d, instances), look_alikes)
             self.outcomes.append(RearrangementOutcome(d, status, self._attempts))
 
@@ -288,7 +288,7 @@ class RearrangementPolicy:
         return self._obs
 
 
-def moves_of_class(disagreements: Sequence[Disagreement], d: Disagreement) -> list[Disagreement]:
+def _moves_of_class(disagreements: Sequence[Disagreement], d: Disagreement) -> list[Disagreement]:
     """The ``"moved"`` disagreements of ``d``'s class (``d`` included if it is one)."""
     return [o for o in disagreements if o.kind == "moved" and o.class_index == d.class_index]
 
@@ -310,12 +310,17 @@ def _pitch_index(obs: Mapping) -> int:
     return int(np.argmin(np.abs(np.asarray(PITCHES) - pitch)))
 
 
+def _held(obs: Mapping) -> int:
+    """The class index of the held object, -1 for none."""
+    return int(np.asarray(obs["held"]).reshape(()))
+
+
 def _holding(obs: Mapping) -> bool:
-    return int(np.asarray(obs["held"]).reshape(())) >= 0
+    return _held(obs) >= 0
 
 
 def _holds(obs: Mapping, d: Disagreement) -> bool:
-    return int(np.asarray(obs["held"]).reshape(())) == d.class_index
+    return _held(obs) == d.class_index
 
 
 def _success(obs: Mapping) -> bool:

@@ -98,7 +98,7 @@ class OracleSearchPolicy(SearchPolicy):
         self._targets = {phase: points.get(phase, np.zeros((0, 3))) for phase in PHASES}
         # Viewpoints once per target: they depend on the point only, not on the map.
         self._views: dict[int, list[list[Viewpoint]]] = {
-            phase: [viewpoints(p, max_distance=self.max_distance) for p in points.get(phase, [])]
+            phase: [viewpoints(p, max_distance=self.max_distance) for p in self._targets[phase]]
             for phase in PHASES
         }
         self._forget_visits()
