@@ -144,7 +144,10 @@ def _build_mass(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
         explore_steps=tuple(agent_cfg.explore_steps),
         max_attempts=int(agent_cfg.max_attempts),
         seed=episode_seed(agent_cfg.seed, key.id),
-        map_options={"detection_threshold": float(perception.detection_threshold)},
+        map_options={
+            "detection_threshold": float(perception.detection_threshold),
+            "pixel_stride": int(agent_cfg.pixel_stride),
+        },
         ground_truth=(moved, opened),
     )
 

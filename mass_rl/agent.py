@@ -117,12 +117,6 @@ class MassAgent:
         """Start an episode: fresh maps, traversability, search budget and plan."""
         del obs
         self.maps = [SemanticVoxelMap(**self.map_options) for _ in range(2)]
-        # Each map's obstacle and seen grids (so a new phase starts from empty ones), kept
-        # up to date a frame's touched columns at a time.
-        self._grids = [
-            torch.zeros(2, *vmap.grid.shape[:2], dtype=torch.bool, device=vmap.device)
-            for vmap in self.maps
-        ]
         self.traversability.reset()
         self.follower.reset()
         self.search.reset(seed=self.seed)
@@ -197,12 +191,17 @@ class MassAgent:
         )
 
     def _update_traversability(self, phase: int) -> None:
-        # Only the columns this frame touched can change: re-read those, not the whole map.
-        vmap, (obstacles, seen) = self.maps[phase], self._grids[phase]
+        # Only the columns this frame touched can change: re-read those, not the whole map
+        # (the traversability was reset with the phase's map, so both start empty).
+        vmap = self.maps[phase]
         columns = vmap.touched_columns()
-        obstacles.view(-1)[columns] = vmap.obstacles(ignore_classes=PICKUPABLE, columns=columns)
-        seen.view(-1)[columns] = vmap.seen_columns(columns=columns)
-        self.traversability.update(obstacles, seen=seen)
+        if vmap.carve_free_space:  # carving may have emptied a column
+            seen = vmap.seen_columns(columns=columns)
+        else:  # each holds a voxel this frame observed, and only carving deletes voxels
+            seen = torch.ones(len(columns), dtype=torch.bool)
+        self.traversability.update_columns(
+            columns, obstacles=vmap.obstacles(ignore_classes=PICKUPABLE, columns=columns), seen=seen
+        )
 
     # -- the plan ----------------------------------------------------------------------------------
     def _episode(self) -> Generator[str, Mapping, None]:

@@ -39,6 +39,7 @@ away leaves no ghost.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 
@@ -86,6 +87,20 @@ def _keys_or_sentinel(
     return torch.from_numpy(np.where(kept, keys.numpy(), np.float32(sentinel)))
 
 
+@functools.lru_cache(maxsize=64)
+def _class_selection(classes: tuple[int, ...], num_classes: int) -> slice | torch.Tensor:
+    """The columns of ``classes``: a slice when they are a whole range, else an index tensor.
+
+    Cached: the same classes (e.g. the pickupables) are selected every step.
+    """
+    if not all(0 <= c < num_classes for c in classes):
+        raise ValueError(f"ignore_classes must be in [0, {num_classes}), got {classes!r}")
+    lo, hi = min(classes), max(classes) + 1
+    if len(set(classes)) == len(classes) == hi - lo:
+        return slice(lo, hi)
+    return torch.tensor(classes, dtype=torch.int64)
+
+
 class SemanticVoxelMap:
     """Sparse voxel map of class probabilities, colour, occupancy and observation counts.
 
@@ -101,6 +116,10 @@ class SemanticVoxelMap:
             ``>= detection_threshold`` (paper: 0.9).
         one_hot: add 1 instead of the probability for a class that passes.
         max_range: farthest planar depth used, metres.
+        pixel_stride: fuse every ``pixel_stride``-th pixel of each row and
+            column (1: all). At 224 x 224 and 90 degrees a pixel 2 m away is
+            1.8 cm wide, so a stride of 2 still puts several pixels in each
+            5 cm voxel there, for about a quarter of the work.
         carve_free_space: decay the voxels that rays pass through before their hit.
         carve_margin: how far in front of the surface (planar depth, metres)
             every corner of a voxel must lie for it to be carved; default 0.4
@@ -134,6 +153,7 @@ class SemanticVoxelMap:
         detection_threshold: float = 0.9,
         one_hot: bool = False,
         max_range: float = 10.0,
+        pixel_stride: int = 1,
         carve_free_space: bool = False,
         carve_margin: float | None = None,
         prune_below: float = 0.1,
@@ -149,6 +169,8 @@ class SemanticVoxelMap:
             raise ValueError(f"detection_threshold must be in [0, 1], got {detection_threshold!r}")
         if not float(max_range) > 0:
             raise ValueError(f"max_range must be positive metres, got {max_range!r}")
+        if isinstance(pixel_stride, bool) or not isinstance(pixel_stride, int) or pixel_stride < 1:
+            raise ValueError(f"pixel_stride must be an int >= 1, got {pixel_stride!r}")
         if dtype not in RESCALE_BITS:
             raise ValueError(f"dtype must be torch.float16 or torch.float32, got {dtype!r}")
         margin = 0.4 * self.grid.voxel_size if carve_margin is None else float(carve_margin)
@@ -161,6 +183,7 @@ class SemanticVoxelMap:
         self.detection_threshold = float(detection_threshold)
         self.one_hot = bool(one_hot)
         self.max_range = float(max_range)
+        self.pixel_stride = pixel_stride
         self.carve_free_space = bool(carve_free_space)
         self.carve_margin = margin
         self.prune_below = float(prune_below)
@@ -220,7 +243,10 @@ class SemanticVoxelMap:
             >>> vmap.touched_columns().tolist()  # columns (200, 159) and (200, 160)
             [64159, 64160]
         """
-        return torch.unique(self._touched.to(torch.int64) // self.grid.shape[2])
+        columns = self._touched.to(torch.int64) // self.grid.shape[2]
+        if self.carve_free_space:  # two ascending parts: the frame's keys, then the carved
+            columns = columns.sort().values
+        return torch.unique_consecutive(columns)  # 3x faster than unique on sorted keys
 
     @property
     def num_voxels(self) -> int:
@@ -329,6 +355,10 @@ class SemanticVoxelMap:
         depth = check_depth(depth, device=self.device)
         intrinsics = check_intrinsics(intrinsics, device=self.device)
         pose = check_pose(pose, device=self.device)
+        if self.pixel_stride > 1:
+            depth, intrinsics, (class_index, confidence, class_probs, rgb) = self._subsample(
+                depth, intrinsics, class_index, confidence, class_probs, rgb
+            )
         labels = pixel_labels(
             tuple(depth.shape),
             num_classes=self.num_classes,
@@ -355,6 +385,28 @@ class SemanticVoxelMap:
         if self.carve_free_space:
             self._touched = torch.cat([frame.keys, self._carve(depth, intrinsics, pose, rows)])
         return len(rows)
+
+    def _subsample(
+        self, depth: torch.Tensor, intrinsics: torch.Tensor, *per_pixel: TensorLike | None
+    ) -> tuple[torch.Tensor, torch.Tensor, list[torch.Tensor | None]]:
+        """Every ``pixel_stride``-th pixel of depth and the per-pixel inputs, and their ``K``.
+
+        Pixel ``(u, v)`` of the strided image is pixel ``(s u, s v)`` of the full one, so
+        its intrinsics are ``K`` with the first two rows divided by ``s``.
+        """
+        s, shape = self.pixel_stride, tuple(depth.shape)
+        per_pixel = [
+            None if x is None else torch.as_tensor(x, device=self.device) for x in per_pixel
+        ]
+        for x in per_pixel:
+            if x is not None and tuple(x.shape[:2]) != shape:
+                raise ValueError(
+                    f"per-pixel inputs must start with depth's (H, W) = {shape}, "
+                    f"got shape {tuple(x.shape)}"
+                )
+        rows = torch.tensor([[1.0 / s], [1.0 / s], [1.0]], device=self.device)
+        strided = [None if x is None else x[::s, ::s] for x in per_pixel]
+        return depth[::s, ::s], intrinsics * rows, strided
 
     def _pixel_colors(
         self, rgb: TensorLike | None, shape: torch.Size
@@ -650,19 +702,13 @@ class SemanticVoxelMap:
         rows, cells = self._band_cells(cell, ny, z_range, columns)
         solid = self._store["stats"][rows, OCCUPANCY] > min_occupancy
         if len(ignore_classes):
-            ignored = torch.as_tensor(list(ignore_classes), dtype=torch.int64, device=self.device)
-            if not bool(((ignored >= 0) & (ignored < self.num_classes)).all()):
-                raise ValueError(
-                    f"ignore_classes must be in [0, {self.num_classes}), got {ignore_classes!r}"
-                )
+            classes = _class_selection(tuple(int(c) for c in ignore_classes), self.num_classes)
             scale = self._scale(self._store["stats"][rows, AGE])
             values = self._store["values"]
-            lo, hi = int(ignored.min()), int(ignored.max()) + 1
-            if len(ignored) == hi - lo and len(set(ignored.tolist())) == hi - lo:
-                # A range of classes (e.g. the pickupables): gather only its part of the rows.
-                values = values[:, lo:hi].index_select(0, rows)
+            if isinstance(classes, slice):  # a range (e.g. the pickupables): only its part
+                values = values[:, classes].index_select(0, rows)
             else:
-                values = values.index_select(0, rows).index_select(1, ignored)
+                values = values.index_select(0, rows).index_select(1, classes.to(self.device))
             solid &= values.float().amax(1) * scale <= ignore_above
         out = torch.zeros(
             nx * ny if columns is None else len(columns), dtype=torch.bool, device=self.device

@@ -106,10 +106,12 @@ class Traversability:
     def reset(self) -> None:
         """Forget the obstacles, the blocked edges and the visited cells (a new episode)."""
         shape = self.lattice.shape
-        # The last grids given to update, and their disk tests (_in_disk of each).
-        self._obstacles = np.zeros(self.grid.shape[:2], dtype=bool)
+        # The obstacle and seen grids so far, padded by the footprint's half width (the disk
+        # tests read past the edges), and their disk tests (_in_disk of each).
+        half = len(self._footprint) // 2
+        self._padded_obstacles = np.zeros(np.add(self.grid.shape[:2], 2 * half), dtype=bool)
+        self._padded_seen = np.zeros_like(self._padded_obstacles)
         self._map_blocked = np.zeros(shape, dtype=bool)
-        self._seen_columns = np.zeros(self.grid.shape[:2], dtype=bool)
         self._seen = np.zeros(shape, dtype=bool)
         self._visited = np.zeros(shape, dtype=bool)
         # Edge (a, b)-(a + 1, b) is _blocked_u[a, b]; edge (a, b)-(a, b + 1) is _blocked_v[a, b].
@@ -145,10 +147,53 @@ class Traversability:
         grid = self._checked(obstacles, "obstacles")
         if seen is not None:
             seen = self._checked(seen, "seen")
-            self._seen = self._in_disk_after(seen, self._seen_columns, self._seen)
-            self._seen_columns = seen
-        self._map_blocked = self._in_disk_after(grid, self._obstacles, self._map_blocked)
-        self._obstacles = grid
+            self._seen = self._write(self._padded_seen, seen.ravel(), None, self._seen)
+        self._map_blocked = self._write(
+            self._padded_obstacles, grid.ravel(), None, self._map_blocked
+        )
+        return self._refresh()
+
+    def update_columns(
+        self,
+        columns: torch.Tensor | np.ndarray,
+        *,
+        obstacles: torch.Tensor | np.ndarray,
+        seen: torch.Tensor | np.ndarray | None = None,
+    ) -> bool:
+        """Set some columns of the obstacle (and seen) grid; the others stay as they were.
+
+        The cheap form of :meth:`update` for a caller that knows which columns
+        may have changed, e.g. ``SemanticVoxelMap.touched_columns()``: it
+        costs the given columns, not the whole grid. After :meth:`reset`
+        every column is clear and unseen.
+
+        Args:
+            columns: 1D flat column indices ``i * Y + j`` of the voxel grid's x-y plane.
+            obstacles: keyword-only; bool, one per column (``SemanticVoxelMap.obstacles(
+                columns=columns)``).
+            seen: keyword-only; bool, one per column (``seen_columns(columns=columns)``);
+                ``None`` leaves the seen grid as it is.
+
+        Returns:
+            Whether the free cells changed.
+
+        Raises:
+            ValueError: for columns that are not 1D integers in ``[0, X * Y)``, or
+                values not one bool per column.
+
+        Examples:
+            >>> trav = Traversability()
+            >>> trav.update_columns([164 * 320 + 160], obstacles=[True])
+            True
+            >>> trav.is_free((1, 0))
+            False
+        """
+        columns = self._checked_columns(columns)
+        if seen is not None:
+            seen = self._column_values(seen, columns, "seen")
+            self._seen = self._write(self._padded_seen, seen, columns, self._seen)
+        values = self._column_values(obstacles, columns, "obstacles")
+        self._map_blocked = self._write(self._padded_obstacles, values, columns, self._map_blocked)
         return self._refresh()
 
     def mark_blocked(self, cell: Cell, neighbour: Cell) -> None:
@@ -224,45 +269,76 @@ class Traversability:
 
     def _checked(self, grid: torch.Tensor | np.ndarray, name: str) -> np.ndarray:
         grid = _as_numpy(grid)
-        if grid.shape != self._obstacles.shape:
+        if grid.shape != self.grid.shape[:2]:
             raise ValueError(
-                f"{name} must have the voxel grid's x-y shape {self._obstacles.shape}"
+                f"{name} must have the voxel grid's x-y shape {self.grid.shape[:2]}"
                 f" (SemanticVoxelMap.obstacles() with cell_size=None), got {grid.shape}"
             )
         return grid
 
-    def _in_disk(self, grid: np.ndarray) -> np.ndarray:
-        """Per cell: whether any True column of ``grid`` has its centre in the cell's disk."""
+    def _checked_columns(self, columns: torch.Tensor | np.ndarray) -> np.ndarray:
+        columns = _as_numpy(columns, dtype=None)
+        size = self.grid.shape[0] * self.grid.shape[1]
+        if columns.ndim != 1 or columns.dtype.kind not in "iu":
+            raise ValueError(f"columns must be 1D integers, got {columns.dtype} {columns.shape}")
+        if len(columns) and not (0 <= columns.min() and columns.max() < size):
+            raise ValueError(f"columns must be flat column indices in [0, {size})")
+        return columns
+
+    @staticmethod
+    def _column_values(
+        values: torch.Tensor | np.ndarray, columns: np.ndarray, name: str
+    ) -> np.ndarray:
+        values = _as_numpy(values, dtype=None)
+        if values.dtype != bool or values.shape != columns.shape:
+            raise ValueError(
+                f"{name} must be one bool per column, shape {columns.shape};"
+                f" got {values.dtype} {values.shape}"
+            )
+        return values
+
+    def _write(
+        self, padded: np.ndarray, values: np.ndarray, columns: np.ndarray | None, hits: np.ndarray
+    ) -> np.ndarray:
+        """Write ``values`` to ``columns`` (None: all) of a padded grid; its disk test after.
+
+        Returns ``_in_disk`` of the new grid, given ``hits``, that of the old one: only the
+        cells near changed columns are redone, in a new array whenever something changed
+        (``hits`` is never written: views of it may have been handed out).
+        """
+        half, ny = len(self._footprint) // 2, self.grid.shape[1]
+        interior = padded[half:-half, half:-half]
+        if columns is None:
+            changed = np.flatnonzero(values != interior.ravel())
+            values = values[changed]
+        else:
+            differs = values != interior[np.divmod(columns, ny)]
+            changed, values = columns[differs], values[differs]
+        if not len(changed):
+            return hits
+        interior[np.divmod(changed, ny)] = values
+        cells = self._cells_near(changed)
+        # Gathering the footprint cell by cell costs about 3x the full test's strided ORs
+        # per cell: beyond a quarter of the cells the full test is cheaper.
+        if len(cells) > hits.size // 4:
+            return self._in_disk(padded)
+        hits = hits.copy()
+        hits.flat[cells] = self._in_disk_at(padded, cells)
+        return hits
+
+    def _in_disk(self, padded: np.ndarray) -> np.ndarray:
+        """Per cell: whether any True column of a padded grid has its centre in the cell's disk."""
         # Only the lattice points are read, so instead of correlating the whole grid with
         # the footprint, OR one strided view of the grid per footprint offset: each is
         # the grid read at every lattice point shifted by that offset (~50 views of
         # 64 x 64, ~20x less work than the full correlation).
         half = len(self._footprint) // 2
-        padded = np.pad(grid, half)
         (r0, c0), (nr, nc) = (self._rows[0] + half, self._cols[0] + half), self.lattice.shape
         stride = self._stride
         hits = np.zeros(self.lattice.shape, dtype=bool)
         for dr, dc in np.argwhere(self._footprint) - half:
             rows = slice(r0 + dr, r0 + dr + stride * (nr - 1) + 1, stride)
             hits |= padded[rows, c0 + dc : c0 + dc + stride * (nc - 1) + 1 : stride]
-        return hits
-
-    def _in_disk_after(self, grid: np.ndarray, old: np.ndarray, hits: np.ndarray) -> np.ndarray:
-        """``_in_disk(grid)``, given ``hits = _in_disk(old)``: only cells near changes are redone.
-
-        A new array whenever something changed (``hits`` is never written: views of
-        it may have been handed out).
-        """
-        changed = np.flatnonzero(grid != old)
-        if not len(changed):
-            return hits
-        cells = self._cells_near(changed)
-        # Gathering the footprint cell by cell costs about 3x the full test's strided ORs
-        # per cell: beyond a quarter of the cells the full test is cheaper.
-        if len(cells) > hits.size // 4:
-            return self._in_disk(grid)
-        hits = hits.copy()
-        hits.flat[cells] = self._in_disk_at(grid, cells)
         return hits
 
     def _cells_near(self, columns: np.ndarray) -> np.ndarray:
@@ -273,10 +349,9 @@ class Traversability:
         cols = _lattice_near(j, self._cols[0], self._stride, half, nc)
         return np.unique(rows[:, :, None] * nc + cols[:, None, :])
 
-    def _in_disk_at(self, grid: np.ndarray, cells: np.ndarray) -> np.ndarray:
-        """``_in_disk(grid)`` at the flat lattice ``cells`` only."""
+    def _in_disk_at(self, padded: np.ndarray, cells: np.ndarray) -> np.ndarray:
+        """``_in_disk(padded)`` at the flat lattice ``cells`` only."""
         half = len(self._footprint) // 2
-        padded = np.pad(grid, half)
         a, b = np.divmod(cells, self.lattice.shape[1])
         corners = (self._rows[a] + half) * padded.shape[1] + self._cols[b] + half
         return padded.ravel()[corners[:, None] + self._padded_steps].any(1)
@@ -336,8 +411,7 @@ def _lattice_near(index: np.ndarray, first: int, stride: int, half: int, n: int)
     return (top[:, None] - np.arange(-(-2 * half // stride))).clip(0, n - 1)
 
 
-def _as_numpy(obstacles: torch.Tensor | np.ndarray) -> np.ndarray:
-    if isinstance(obstacles, torch.Tensor):
-        obstacles = obstacles.detach().cpu().numpy()
-    # A copy: the caller may reuse its array, and the next update compares against this one.
-    return np.array(obstacles, dtype=bool, order="C", copy=True)
+def _as_numpy(array: torch.Tensor | np.ndarray, dtype: type | None = bool) -> np.ndarray:
+    if isinstance(array, torch.Tensor):
+        array = array.detach().cpu().numpy()
+    return np.asarray(array, dtype=dtype)

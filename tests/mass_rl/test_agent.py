@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-import torch
 
 from envs import RearrangeSim, split_tasks
 from mass_rl.agent import PICKUPABLE, MassAgent
@@ -47,7 +46,7 @@ class _FullRecomputeAgent(MassAgent):
     def reset(self, obs):
         super().reset(obs)
         trav = self.traversability
-        trav._in_disk_after = lambda grid, old, hits: trav._in_disk(grid)
+        trav._cells_near = lambda columns: np.arange(trav.lattice.num_nodes)  # the full test
 
     def _update_traversability(self, phase):
         vmap = self.maps[phase]
@@ -75,9 +74,6 @@ def test_incremental_grids_act_exactly_as_the_full_recompute(map_options):
             action = new.act(obs)
             assert old.act(obs) == action
             phase = new._phase
-            vmap, (obstacles, seen) = new.maps[phase], new._grids[phase]
-            assert torch.equal(obstacles, vmap.obstacles(ignore_classes=PICKUPABLE))
-            assert torch.equal(seen, vmap.seen_columns())
             assert np.array_equal(new.traversability.free, old.traversability.free)
             assert np.array_equal(new.traversability.seen, old.traversability.seen)
             phases.add(phase)

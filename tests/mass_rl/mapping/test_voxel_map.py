@@ -256,11 +256,19 @@ class TestErrors:
             {"dtype": torch.bfloat16},
             {"carve_margin": -0.1},
             {"prune_below": 1.0},
+            {"pixel_stride": 0},
+            {"pixel_stride": 2.0},
         ],
     )
     def test_bad_options(self, kwargs):
         with pytest.raises(ValueError):
             SemanticVoxelMap(**kwargs)
+
+    def test_strided_map_refuses_per_pixel_inputs_of_another_shape(self):
+        vmap = SemanticVoxelMap(num_classes=C, pixel_stride=2)
+        with pytest.raises(ValueError, match=r"depth's \(H, W\) = \(2, 2\)"):
+            vmap.update(ONE_DEPTH, ONE_K, ONE_POSE, class_index=torch.zeros(2, 3, dtype=int))
+        assert vmap.num_voxels == 0
 
     def test_bad_query_arguments(self, vmap):
         with pytest.raises(ValueError, match="cell_size"):
@@ -289,6 +297,28 @@ class TestScenes:
         assert box_distance(centers, BOX_LO, BOX_HI).max() <= vmap.grid.voxel_size
         floor = vmap.class_voxels(0)
         assert len(floor) > 100 and (floor[:, 2] == 2).all()  # the floor is one layer, at z = 0
+
+    def test_pixel_stride_fuses_every_second_pixel(self):
+        k = intrinsics()
+        depth, cls = render(SIDE_POSE, k, 64, 64, [(BOX_LO, BOX_HI, BOX)])
+        rgb = torch.randint(0, 256, (64, 64, 3), generator=torch.Generator().manual_seed(0))
+        rgb = rgb.to(torch.uint8)
+        full, strided = (SemanticVoxelMap(num_classes=C, pixel_stride=s) for s in (1, 2))
+        full.update(depth, k, SIDE_POSE, class_index=cls, rgb=rgb)
+        strided.update(depth, k, SIDE_POSE, class_index=cls, rgb=rgb)
+        # The same surface, fewer pixels: a subset of the full map's voxels.
+        assert torch.isin(strided.keys, full.keys).all()
+        assert 0 < strided.num_voxels < full.num_voxels
+        # Exactly the map of the strided image, whose K has its first two rows halved.
+        reference = SemanticVoxelMap(num_classes=C)
+        half_k = k.clone()
+        half_k[:2] /= 2
+        reference.update(
+            depth[::2, ::2], half_k, SIDE_POSE, class_index=cls[::2, ::2], rgb=rgb[::2, ::2]
+        )
+        assert torch.equal(strided.keys, reference.keys)
+        assert torch.equal(strided.probs, reference.probs)
+        assert torch.equal(strided.colors, reference.colors)
 
     def test_keys_match_backprojection(self):
         k = intrinsics(48, 32, 75.0)

@@ -214,7 +214,50 @@ class TestIncrementalUpdates:
             assert np.array_equal(held, kept), "a mask handed out before is never written"
 
 
+    def test_column_updates_match_whole_grid_updates(self):
+        """update_columns(touched columns) == update(the grids with those columns set)."""
+        by_columns, whole, rng = Traversability(), Traversability(), np.random.default_rng(1)
+        obstacles, seen = empty(), empty()
+        for step in range(8):
+            columns = np.unique(rng.integers(0, 320 * 320, size=3000 if step == 5 else 200))
+            new_obstacles, new_seen = (rng.random(len(columns)) < p for p in (0.3, 0.8))
+            obstacles.flat[columns], seen.flat[columns] = new_obstacles, new_seen
+            before = by_columns.free
+            changed = by_columns.update_columns(
+                torch.from_numpy(columns), obstacles=new_obstacles, seen=new_seen
+            )
+            whole.update(obstacles, seen=seen)
+            assert np.array_equal(by_columns.free, whole.free), step
+            assert np.array_equal(by_columns.seen, whole.seen), step
+            assert changed == (not np.array_equal(by_columns.free, before)), step
+        assert not by_columns.update_columns(columns, obstacles=new_obstacles), "nothing new"
+
+    def test_reset_clears_the_columns(self):
+        trav, (i, j) = Traversability(), column(0.0, 0.25)
+        trav.update_columns([i * 320 + j], obstacles=[True], seen=[True])
+        assert not trav.is_free((0, 1)) and trav.is_seen((0, 1))
+        trav.reset()
+        assert trav.is_free((0, 1)) and not trav.is_seen((0, 1))
+
+
 class TestValidation:
+    @pytest.mark.parametrize(
+        ("columns", "values", "message"),
+        [
+            ([0.5], [True], "1D integers"),
+            ([[0]], [[True]], "1D integers"),
+            ([320 * 320], [True], r"in \[0, 102400\)"),
+            ([-1], [True], r"in \[0, 102400\)"),
+            ([0, 1], [True], "one bool per column"),
+            ([0], [1], "one bool per column"),
+        ],
+    )
+    def test_bad_column_updates_are_refused(self, columns, values, message):
+        trav = Traversability()
+        with pytest.raises(ValueError, match=message):
+            trav.update_columns(np.array(columns), obstacles=np.array(values))
+        assert trav.free.all(), "nothing was written"
+
     def test_a_grid_of_the_wrong_shape_is_refused(self):
         with pytest.raises(ValueError, match=r"x-y shape \(320, 320\)"):
             Traversability().update(np.zeros((64, 64), dtype=bool))
