@@ -27,7 +27,7 @@ class Camera:
         fov_deg: vertical field of view in degrees.
 
     Examples:
-        >>> Camera(224, 224, 90.0).intrinsics()[0, 0]
+        >>> float(Camera(224, 224, 90.0).intrinsics()[0, 0])  # focal length, pixels
         112.0
     """
 

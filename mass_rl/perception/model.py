@@ -52,10 +52,10 @@ def pixel_heights(
         float32 ``(B, H, W)`` heights in metres.
 
     Examples:
-        >>> k = torch.tensor([[[1.0, 0, 1], [0, 1, 1], [0, 0, 1]]])
+        >>> k = torch.tensor([[[1.0, 0, 0.5], [0, 1, 0.5], [0, 0, 1]]])
         >>> pose = torch.tensor([[0.0, 0, 1.5, 0, 0]])  # level camera, 1.5 m high
         >>> pixel_heights(torch.full((1, 2, 2), 2.0), k, pose)[0].tolist()  # rows above, below
-        [[2.5, 2.5], [1.5, 1.5]]
+        [[2.5, 2.5], [0.5, 0.5]]
     """
     b, h, w = depth.shape
     ray_down = torch.stack([pixel_rays(k, h, w)[1] for k in intrinsics]).view(b, h, w)

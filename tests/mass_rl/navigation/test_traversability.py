@@ -213,7 +213,6 @@ class TestIncrementalUpdates:
             assert changed == (not np.array_equal(trav.free, before)), step
             assert np.array_equal(held, kept), "a mask handed out before is never written"
 
-
     def test_column_updates_match_whole_grid_updates(self):
         """update_columns(touched columns) == update(the grids with those columns set)."""
         by_columns, whole, rng = Traversability(), Traversability(), np.random.default_rng(1)
