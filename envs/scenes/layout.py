@@ -10,7 +10,7 @@ navigation grid and every furniture piece can be reached.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 
 import numpy as np
@@ -245,7 +245,8 @@ class SceneSpec:
     furniture: tuple[FurnitureSpec, ...]
     objects: tuple[ObjectSpec, ...]
     placements: tuple[Placement, ...]
-    openness: dict[str, float]
+    # Left out of the hash (a dict has none); equality still compares it.
+    openness: dict[str, float] = field(hash=False)
 
     @property
     def wall_height(self) -> float:

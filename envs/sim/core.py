@@ -172,8 +172,10 @@ class RearrangeSim:
         Returns:
             ``(obs, reward, done, info)``; ``done`` means the whole episode
             (both phases) is over, and then ``info["metrics"]`` holds the
-            episode's metrics. ``info["phase_done"]`` marks the step that ended
-            the walkthrough; its ``obs`` is the unshuffle's first.
+            episode's metrics. ``info["phase"]`` is the phase the action was
+            taken in; ``info["phase_done"]`` marks the step that ended the
+            walkthrough: its ``info["phase"]`` is 0, its ``obs`` the unshuffle's
+            first (``obs["phase"]`` 1).
             ``info["truncated"]`` is true when the unshuffle's step budget, not
             a ``done`` action, ended the episode.
 

@@ -10,7 +10,7 @@ otherwise the next sub-seed is tried.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cached_property, lru_cache
 
 import numpy as np
@@ -51,7 +51,8 @@ class Task:
     start_cell: tuple[int, int]
     start_yaw_index: int
     start_placements: tuple[Placement, ...]
-    start_openness: dict[str, float]
+    # Left out of the hash (a dict has none); equality still compares it.
+    start_openness: dict[str, float] = field(hash=False)
     moved: tuple[str, ...]
     opened: tuple[str, ...]
 

@@ -64,6 +64,7 @@ def to_unshuffle(sim: RearrangeSim, task) -> dict:
     sim.reset(task)
     obs, _, done, info = sim.step("done")
     assert info["phase_done"] and not done and sim.phase == 1
+    assert info["phase"] == 0 and obs["phase"] == 1, "the action's phase; the next obs's"
     return obs
 
 

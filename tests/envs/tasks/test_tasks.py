@@ -226,6 +226,9 @@ class TestDeterminism:
         again = make_task("bedroom", 3, 21)
         assert again is not first
         assert again == first
+        # Equal tasks and scenes hash alike: usable as dict keys and in sets.
+        assert hash(again) == hash(first) and hash(again.scene) == hash(first.scene)
+        assert len({first, again, make_task("bedroom", 3, 22)}) == 2
 
     def test_different_episodes_differ(self):
         a, b = make_task("kitchen", 2, 0), make_task("kitchen", 2, 2)
