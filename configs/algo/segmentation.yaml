@@ -15,5 +15,8 @@ lr: 3.0e-3
 weight_decay: 1.0e-4
 # none | inverse_sqrt_frequency (rare classes weigh more in the cross-entropy)
 class_weighting: none
+# Weight of a soft Dice loss added to the cross-entropy (0: none); every class present in
+# a batch counts the same in it, however few its pixels.
+dice_weight: 0.0
 # 1: predictable on a shared 2-core machine (two threads thrash when another process computes)
 threads: 1

@@ -189,10 +189,10 @@ class Traversability:
             False
         """
         columns = self._checked_columns(columns)
+        values = self._column_values(obstacles, columns, "obstacles")
         if seen is not None:
             seen = self._column_values(seen, columns, "seen")
             self._seen = self._write(self._padded_seen, seen, columns, self._seen)
-        values = self._column_values(obstacles, columns, "obstacles")
         self._map_blocked = self._write(self._padded_obstacles, values, columns, self._map_blocked)
         return self._refresh()
 

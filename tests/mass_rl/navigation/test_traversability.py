@@ -255,7 +255,9 @@ class TestValidation:
         trav = Traversability()
         with pytest.raises(ValueError, match=message):
             trav.update_columns(np.array(columns), obstacles=np.array(values))
-        assert trav.free.all(), "nothing was written"
+        with pytest.raises(ValueError, match=message):  # valid seen, bad obstacles: neither
+            trav.update_columns(np.array(columns), obstacles=np.array(values), seen=[True])
+        assert trav.free.all() and not trav.seen.any(), "nothing was written"
 
     def test_a_grid_of_the_wrong_shape_is_refused(self):
         with pytest.raises(ValueError, match=r"x-y shape \(320, 320\)"):

@@ -155,6 +155,22 @@ def test_class_weights_favour_rare_classes(tmp_path):
         training._class_weights(data, "focal", len(CLASSES))
 
 
+def test_soft_dice_loss_weighs_each_present_class_alike():
+    target = torch.zeros(1, 10, 10, dtype=torch.int64)
+    target[0, 0, 0] = 1  # one pixel of class 1 among 99 of class 0
+    right = torch.full((1, 3, 10, 10), -20.0)
+    right[:, 0] = 20.0
+    right[0, :, 0, 0] = torch.tensor([-20.0, 20.0, -20.0])
+    all_zero = right.clone()
+    all_zero[0, :, 0, 0] = torch.tensor([20.0, -20.0, -20.0])  # the small object missed
+    assert float(training.soft_dice_loss(right, target)) < 1e-6
+    # One wrong pixel in 100: the class it belonged to is lost, half of the mean Dice.
+    assert float(training.soft_dice_loss(all_zero, target)) == pytest.approx(0.5, abs=0.01)
+    uniform = torch.zeros(1, 3, 10, 10, requires_grad=True)
+    training.soft_dice_loss(uniform, target).backward()
+    assert uniform.grad[0, 1, 0, 0] < 0, "raising the missed class's logit lowers the loss"
+
+
 def test_the_segmenter_runs_a_folded_network_that_predicts_what_the_checkpoint_does(tmp_path):
     torch.manual_seed(0)
     net = SegmentationNet(widths=(8, 8, 8, 8), head_width=8)
