@@ -6,7 +6,7 @@ train_images: {split: train, images: 10000, width: 224, height: 224, shard_size:
 val_images: {split: val, images: 500, width: 224, height: 224, shard_size: 500, views_per_task: 20, object_view_share: 0.5}
 widths: [24, 48, 64, 96]
 head_width: 48
-steps: 20000
+steps: 16000
 batch_size: 8
 crop: 128
 object_crop_share: 0.7
@@ -16,7 +16,8 @@ weight_decay: 1.0e-4
 # none | inverse_sqrt_frequency (rare classes weigh more in the cross-entropy)
 class_weighting: none
 # Weight of a soft Dice loss added to the cross-entropy (0: none); every class present in
-# a batch counts the same in it, however few its pixels.
-dice_weight: 0.0
+# a batch counts the same in it, however few its pixels (docs/perception.md: with it,
+# miou_pickupable on 500 fresh val images went from 0.323 to 0.422).
+dice_weight: 1.0
 # 1: predictable on a shared 2-core machine (two threads thrash when another process computes)
 threads: 1

@@ -242,10 +242,10 @@ def _train_steps(
     for step in range(done, steps):
         inputs, label = sampler.batch(step=step, size=size)
         logits = net(inputs)
-        target = net.targets(label)
-        loss = F.cross_entropy(logits, target, weight=weights)
+        target, log_probs = net.targets(label), logits.log_softmax(1)
+        loss = F.nll_loss(log_probs, target, weight=weights)  # the cross-entropy
         if dice_weight:
-            loss = loss + dice_weight * soft_dice_loss(logits, target)
+            loss = loss + dice_weight * soft_dice_loss(log_probs, target)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
@@ -269,7 +269,7 @@ def _train_steps(
     bar.close()
 
 
-def soft_dice_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+def soft_dice_loss(log_probs: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     """1 - the mean soft Dice of the classes present in ``target`` (a differentiable mIoU proxy).
 
     Each present class weighs the same whatever its pixel count, so small
@@ -277,7 +277,8 @@ def soft_dice_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
     project's dependencies ships a multi-class Dice loss.
 
     Args:
-        logits: ``(B, C, H, W)``.
+        log_probs: ``(B, C, H, W)`` log-probabilities (``logits.log_softmax(1)``,
+            shared with the cross-entropy).
         target: int64 ``(B, H, W)`` class indices.
 
     Returns:
@@ -285,17 +286,17 @@ def soft_dice_loss(logits: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
 
     Examples:
         >>> target = torch.tensor([[[0, 1]]])
-        >>> perfect = torch.tensor([[[[50.0, -50.0]], [[-50.0, 50.0]]]])
+        >>> perfect = torch.tensor([[[[50.0, -50.0]], [[-50.0, 50.0]]]]).log_softmax(1)
         >>> float(soft_dice_loss(perfect, target)) < 1e-6
         True
     """
-    probs, labels = logits.softmax(1), target.flatten()
-    counts = torch.bincount(labels, minlength=logits.shape[1]).to(probs.dtype)
+    labels = target.flatten()
+    counts = torch.bincount(labels, minlength=log_probs.shape[1]).to(log_probs.dtype)
     # Per class, the probability mass on its own pixels: a gather, not a one-hot (3x faster).
-    on_target = probs.gather(1, target.unsqueeze(1)).flatten()
+    on_target = log_probs.gather(1, target.unsqueeze(1)).flatten().exp()
     intersection = torch.zeros_like(counts).index_add(0, labels, on_target)
     present = counts > 0
-    dice = 2 * intersection[present] / (probs.sum((0, 2, 3)) + counts)[present]
+    dice = 2 * intersection[present] / (log_probs.exp().sum((0, 2, 3)) + counts)[present]
     return 1 - dice.mean()
 
 
