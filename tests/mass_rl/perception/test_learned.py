@@ -165,7 +165,8 @@ def test_soft_dice_loss_weighs_each_present_class_alike():
     all_zero[0, :, 0, 0] = torch.tensor([20.0, -20.0, -20.0])  # the small object missed
     assert float(training.soft_dice_loss(right.log_softmax(1), target)) < 1e-6
     # One wrong pixel in 100: the class it belonged to is lost, half of the mean Dice.
-    assert float(training.soft_dice_loss(all_zero.log_softmax(1), target)) == pytest.approx(0.5, abs=0.01)
+    missed = training.soft_dice_loss(all_zero.log_softmax(1), target)
+    assert float(missed) == pytest.approx(0.5, abs=0.01)
     uniform = torch.zeros(1, 3, 10, 10, requires_grad=True)
     training.soft_dice_loss(uniform.log_softmax(1), target).backward()
     assert uniform.grad[0, 1, 0, 0] < 0, "raising the missed class's logit lowers the loss"
