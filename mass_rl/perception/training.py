@@ -48,7 +48,12 @@ def train_segmentation(
 
     Returns:
         The metrics (``miou_all``, ``miou_pickupable``, per-class IoU, ...).
+
+    Raises:
+        ValueError: for a negative ``dice_weight`` (before any image is rendered).
     """
+    if not float(cfg.get("dice_weight", 0.0)) >= 0:
+        raise ValueError(f"dice_weight must be >= 0 (0: no Dice loss), got {cfg['dice_weight']!r}")
     out.mkdir(parents=True, exist_ok=True)
     seed = int(cfg["seed"])
     train_set = ImageSetConfig(**cfg["train_images"], seed=seed)

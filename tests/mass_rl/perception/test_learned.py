@@ -155,6 +155,12 @@ def test_class_weights_favour_rare_classes(tmp_path):
         training._class_weights(data, "focal", len(CLASSES))
 
 
+def test_a_negative_dice_weight_is_refused_before_rendering(tmp_path):
+    with pytest.raises(ValueError, match="dice_weight must be >= 0"):
+        train_segmentation({**TINY, "dice_weight": -1.0}, tmp_path, budget=SimStepBudget(100))
+    assert not any(tmp_path.iterdir()), "nothing was written"
+
+
 def test_soft_dice_loss_weighs_each_present_class_alike():
     target = torch.zeros(1, 10, 10, dtype=torch.int64)
     target[0, 0, 0] = 1  # one pixel of class 1 among 99 of class 0
