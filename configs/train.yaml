@@ -1,5 +1,5 @@
 # Training config (train.py). Override on the command line, e.g.
-#   python train.py algo=segmentation algo.epochs=2 output_dir=outputs/train/seg_quick
+#   python train.py algo=segmentation algo.steps=200 output_dir=outputs/train/seg_quick
 defaults:
   - algo: segmentation
   - _self_

@@ -4,9 +4,11 @@ name: segmentation
 seed: ${seed}
 train_images: {split: train, images: 10000, width: 224, height: 224, shard_size: 500, views_per_task: 20, object_view_share: 0.5}
 val_images: {split: val, images: 500, width: 224, height: 224, shard_size: 500, views_per_task: 20, object_view_share: 0.5}
-widths: [24, 48, 64, 96]
+widths: [24, 48, 64, 128]
 head_width: 48
-steps: 16000
+# Residual blocks at 1/16 resolution after the encoder: context for large objects.
+context_blocks: 4
+steps: 24000
 batch_size: 8
 crop: 128
 object_crop_share: 0.7
@@ -19,5 +21,6 @@ class_weighting: none
 # a batch counts the same in it, however few its pixels (docs/perception.md: with it,
 # miou_pickupable on 500 fresh val images went from 0.323 to 0.422).
 dice_weight: 1.0
-# 1: predictable on a shared 2-core machine (two threads thrash when another process computes)
-threads: 1
+# Torch threads: 2 uses both cores of the 2-core machine (1.6x the steps a second of one
+# thread); set 1 when another process computes beside it (two threads then thrash).
+threads: 2

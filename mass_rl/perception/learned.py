@@ -34,6 +34,7 @@ def save_checkpoint(path: Path | str, net: SegmentationNet, **extra: Any) -> Non
             "classes": list(CLASSES[: net.num_classes]),
             "widths": list(net.widths),
             "head_width": net.head_width,
+            "context_blocks": net.context_blocks,
             "state_dict": net.state_dict(),
             **extra,
         },
@@ -67,7 +68,10 @@ def load_checkpoint(path: Path | str) -> tuple[SegmentationNet, dict[str, Any]]:
             f"this code has {len(CLASSES)} (envs.CLASSES): retrain with train.py algo=segmentation"
         )
     net = SegmentationNet(
-        num_classes=len(CLASSES), widths=data["widths"], head_width=data["head_width"]
+        num_classes=len(CLASSES),
+        widths=data["widths"],
+        head_width=data["head_width"],
+        context_blocks=data.get("context_blocks", 0),  # absent before the option existed
     )
     net.load_state_dict(data["state_dict"])
     extra = {k: v for k, v in data.items() if k not in ("state_dict", "format")}

@@ -85,6 +85,17 @@ def _separable(cin: int, cout: int, *, stride: int = 1) -> nn.Sequential:
     )
 
 
+class _Residual(nn.Module):
+    """``x + block(x)``: a separable block that refines without changing the shape."""
+
+    def __init__(self, channels: int):
+        super().__init__()
+        self.block = _separable(channels, channels)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return x + self.block(x)
+
+
 class SegmentationNet(nn.Module):
     """RGB-D in, per-pixel class logits out, at half resolution.
 
@@ -93,6 +104,10 @@ class SegmentationNet(nn.Module):
         widths: keyword-only; encoder channels at 1/2, 1/4, 1/8 and 1/16 resolution.
         head_width: keyword-only; channels of the last decoder block (1/2
             resolution), from which a 1x1 convolution gives the logits.
+        context_blocks: keyword-only; residual separable blocks at 1/16
+            resolution, after the encoder. At 224 x 224 that is 14 x 14
+            pixels: each block costs little time but widens what a pixel
+            sees by 32 input pixels (whole furniture, not only its texture).
 
     Examples:
         >>> net = SegmentationNet().eval()
@@ -111,16 +126,20 @@ class SegmentationNet(nn.Module):
         num_classes: int = len(CLASSES),
         widths: Sequence[int] = (24, 48, 64, 96),
         head_width: int = 48,
+        context_blocks: int = 0,
     ):
         super().__init__()
         if len(widths) != 4 or min(widths) <= 0:
             raise ValueError(f"widths must be 4 positive channel counts, got {widths!r}")
         if int(head_width) <= 0:
             raise ValueError(f"head_width must be a positive channel count, got {head_width!r}")
+        if int(context_blocks) < 0:
+            raise ValueError(f"context_blocks must be >= 0, got {context_blocks!r}")
         w1, w2, w3, w4 = widths
         self.num_classes = int(num_classes)
         self.widths = tuple(int(w) for w in widths)
         self.head_width = int(head_width)
+        self.context_blocks = int(context_blocks)
         self.stem = nn.Sequential(_conv(INPUTS, w1, stride=2), _separable(w1, w1))
         self.down = nn.ModuleList(
             [
@@ -129,6 +148,7 @@ class SegmentationNet(nn.Module):
                 _separable(w3, w4, stride=2),
             ]
         )
+        self.context = nn.Sequential(*(_Residual(w4) for _ in range(self.context_blocks)))
         self.up = nn.ModuleList(
             [_separable(w4 + w3, w3), _separable(w3 + w2, w2), _separable(w2 + w1, head_width)]
         )
@@ -164,7 +184,7 @@ class SegmentationNet(nn.Module):
         skips = [self.stem(x)]
         for block in self.down:
             skips.append(block(skips[-1]))
-        y = skips.pop()
+        y = self.context(skips.pop())
         for block in self.up:
             skip = skips.pop()
             y = F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False)

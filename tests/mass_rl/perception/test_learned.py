@@ -57,6 +57,16 @@ def test_checkpoint_round_trip_and_segmenter(tmp_path):
         seg(torch.zeros(16, 20, 3, dtype=torch.uint8), torch.ones(16, 20), k, pose[0])
 
 
+def test_a_checkpoint_from_before_context_blocks_loads_without_them(tmp_path):
+    net = SegmentationNet(widths=(4, 4, 4, 4), head_width=4)
+    save_checkpoint(tmp_path / "s.pt", net)
+    data = torch.load(tmp_path / "s.pt", weights_only=True)
+    del data["context_blocks"]
+    torch.save(data, tmp_path / "old.pt")
+    loaded, _ = load_checkpoint(tmp_path / "old.pt")
+    assert loaded.context_blocks == 0 and len(loaded.context) == 0
+
+
 def test_bad_checkpoints_give_clear_errors(tmp_path):
     with pytest.raises(FileNotFoundError):
         load_checkpoint(tmp_path / "missing.pt")
@@ -178,9 +188,12 @@ def test_soft_dice_loss_weighs_each_present_class_alike():
     assert uniform.grad[0, 1, 0, 0] < 0, "raising the missed class's logit lowers the loss"
 
 
-def test_the_segmenter_runs_a_folded_network_that_predicts_what_the_checkpoint_does(tmp_path):
+@pytest.mark.parametrize("context_blocks", [0, 2])
+def test_the_segmenter_runs_a_folded_network_that_predicts_what_the_checkpoint_does(
+    tmp_path, context_blocks
+):
     torch.manual_seed(0)
-    net = SegmentationNet(widths=(8, 8, 8, 8), head_width=8)
+    net = SegmentationNet(widths=(8, 8, 8, 8), head_width=8, context_blocks=context_blocks)
     net.train()
     x = torch.rand(2, 5, 16, 16)
     for _ in range(3):  # move the BatchNorm statistics away from their defaults
@@ -194,6 +207,7 @@ def test_the_segmenter_runs_a_folded_network_that_predicts_what_the_checkpoint_d
     pose = torch.tensor([0.0, 0, 1.5, 0, 0.5]).expand(2, 5)
     out = segmenter(rgb, depth, k, pose)
     reference, _ = load_checkpoint(tmp_path / "s.pt")
+    assert reference.context_blocks == context_blocks
     with torch.inference_mode():
         inputs = reference.prepare(rgb, depth, pixel_heights(depth, k, pose))
         confidence, index = reference.predict(inputs)

@@ -65,3 +65,21 @@ def test_bad_widths():
         SegmentationNet(widths=(8, 8))
     with pytest.raises(ValueError, match="head_width"):
         SegmentationNet(head_width=0)
+    with pytest.raises(ValueError, match="context_blocks"):
+        SegmentationNet(context_blocks=-1)
+
+
+def test_context_blocks_are_residual_refinements_of_the_plain_network():
+    torch.manual_seed(0)
+    plain = SegmentationNet(num_classes=3, widths=(4, 4, 4, 4), head_width=4).eval()
+    deep = SegmentationNet(num_classes=3, widths=(4, 4, 4, 4), head_width=4, context_blocks=2)
+    deep.eval()
+    assert deep.load_state_dict(plain.state_dict(), strict=False).unexpected_keys == []
+    x = torch.rand(1, 5, 64, 64)
+    with torch.no_grad():
+        for block in deep.context:
+            block.block[-2].weight.zero_()  # the last BatchNorm: the branch then adds 0
+            block.block[-2].bias.zero_()
+        torch.testing.assert_close(deep(x), plain(x))
+        deep.context[0].block[-2].bias.fill_(1.0)
+        assert deep(x).shape == plain(x).shape and not torch.allclose(deep(x), plain(x))
