@@ -299,13 +299,13 @@ def soft_dice_loss(log_probs: torch.Tensor, target: torch.Tensor) -> torch.Tenso
         >>> float(soft_dice_loss(perfect, target)) < 1e-6
         True
     """
-    labels = target.flatten()
-    counts = torch.bincount(labels, minlength=log_probs.shape[1]).to(log_probs.dtype)
+    probs, labels = log_probs.exp(), target.flatten()
+    counts = torch.bincount(labels, minlength=probs.shape[1]).to(probs.dtype)
     # Per class, the probability mass on its own pixels: a gather, not a one-hot (3x faster).
-    on_target = log_probs.gather(1, target.unsqueeze(1)).flatten().exp()
+    on_target = probs.gather(1, target.unsqueeze(1)).flatten()
     intersection = torch.zeros_like(counts).index_add(0, labels, on_target)
     present = counts > 0
-    dice = 2 * intersection[present] / (log_probs.exp().sum((0, 2, 3)) + counts)[present]
+    dice = 2 * intersection[present] / (probs.sum((0, 2, 3)) + counts)[present]
     return 1 - dice.mean()
 
 
