@@ -3,8 +3,10 @@
 These are the per-frame inputs of the map update (paper Eq. 1): which voxels
 the frame observes (``v_mask``), how many pixels fell in each, and, per
 (voxel, class) pair, the class's share of the voxel's pixels (``v_geo``).
-One sort of ``voxel_key * C + class`` gives both groupings at once; the
-voxel level then follows from the sorted pairs without a second sort.
+On the CPU one compiled pass over the pixels gives both groupings
+(:func:`~mass_rl.mapping.kernels.group_frame`); elsewhere one sort of
+``voxel_key * C + class`` does, and the voxel level follows from the sorted
+pairs without a second sort.
 """
 
 from __future__ import annotations
@@ -13,6 +15,8 @@ from typing import NamedTuple
 
 import numpy as np
 import torch
+
+from mass_rl.mapping.kernels import group_frame
 
 __all__ = ["FrameVoxels", "PixelLabels", "group_pixels", "pixel_labels"]
 
@@ -223,20 +227,19 @@ def group_pixels(
         >>> frame.keys.tolist(), frame.pixel_counts.tolist(), frame.pair_geo.tolist()
         ([4], [2.0], [0.5])
     """
+    with_extras = labels is not None and labels.extra_pixel is not None
+    if keys.device.type == "cpu" and not with_extras:
+        return _frame_compiled(keys, sentinel, labels, colors)
     c = 1 if labels is None else num_classes
     dtype = torch.int32 if (sentinel + 1) * c <= _INT32_MAX else torch.int64
     entries = keys.to(dtype)
     if labels is not None:
         entries = torch.add(labels.cls.to(dtype), entries, alpha=c)  # key * C + class
-    weights = None if labels is None else labels.weight
-    with_pairs = labels is not None
-    if with_pairs and labels.extra_pixel is not None:
+    if with_extras:
         groups = _groups_with_extras(keys, entries, labels, c, colors)
-    elif _fits_numpy(entries, (sentinel + 1) * c):
-        return _frame_numpy(entries, weights, colors, sentinel * c, c, with_pairs)
     else:
-        groups = _groups_torch(entries, weights, colors)
-    return _voxels_of(groups, sentinel * c, c, with_pairs)
+        groups = _groups_torch(entries, None if labels is None else labels.weight, colors)
+    return _voxels_of(groups, sentinel * c, c, labels is not None)
 
 
 def _voxels_of(groups: _Groups, dropped_from: int, c: int, with_pairs: bool) -> FrameVoxels:
@@ -298,129 +301,24 @@ def _groups_with_extras(
     return _Groups(groups, counts, mass, sums)
 
 
-def _fits_numpy(entries: torch.Tensor, key_bound: int) -> bool:
-    """The CPU fast path packs ``key << bits | run index`` into int64."""
-    bits = max(1, (len(entries) - 1).bit_length())
-    return entries.device.type == "cpu" and len(entries) > 0 and key_bound < 2 ** (62 - bits)
-
-
-def _frame_numpy(
-    entries: torch.Tensor,
-    weights: torch.Tensor | None,
+def _frame_compiled(
+    keys: torch.Tensor,
+    sentinel: int,
+    labels: PixelLabels | None,
     colors: torch.Tensor | None,
-    dropped_from: int,
-    c: int,
-    with_pairs: bool,
 ) -> FrameVoxels:
-    """CPU fast path of ``_voxels_of(_groups_torch(...))``: the same frame, about 2x faster.
+    """CPU path of ``_voxels_of(_groups_torch(...))``: one compiled pass, 2x faster.
 
-    Neighbouring pixels mostly share a key, so pixels are first cut into runs
-    of equal keys along the row-major order and summed per run without any
-    gather. Only the runs, about a quarter of the pixels, are sorted, with
-    numpy's vectorised sort of ``key << bits | run`` (torch's CPU sort of
-    int32 is several times slower); sums then go from runs to groups (pairs)
-    and voxels as differences of cumulative sums over consecutive segments.
+    The pixels are grouped by a hash table in :func:`~mass_rl.mapping.kernels.group_frame`
+    instead of a sort of all ``key * C + class`` entries.
     """
-    e = entries.numpy()
-    change = np.flatnonzero(e[1:] != e[:-1]) + 1
-    run_start = np.concatenate(([0], change))
-    run_end = np.concatenate((change, [len(e)]))
-    bits = max(1, (len(run_start) - 1).bit_length())
-    packed = (e[run_start].astype(np.int64) << bits) | np.arange(len(run_start))
-    packed.sort()
-    order = packed & ((1 << bits) - 1)
-    sorted_keys = packed >> bits
-    group_end = _segment_ends(sorted_keys)
-    group_keys = sorted_keys[group_end - 1]
-    p = int(np.searchsorted(group_keys, dropped_from))  # dropped pixels sort last
-    group_end, group_keys = group_end[:p], group_keys[:p]
-    voxel_of_group = group_keys // c
-    voxel_end = _segment_ends(voxel_of_group)
-    group_counts = _segment_sums((run_end - run_start)[order], group_end)
-    pixel_counts = _segment_sums(group_counts, voxel_end)
-    color_sums = None
-    if colors is not None:
-        values = colors.numpy()
-        packable = values.dtype == np.uint8 and int(pixel_counts.max(initial=0)) < _PACKED_PIXELS
-        # Three 21-bit fields in one integer: one 1-D pass instead of three (or a slow 2D one).
-        per_run = _segment_sums(_pack_rgb(values) if packable else values, run_end)
-        sums = _segment_sums(per_run[order], group_end[voxel_end - 1])  # runs -> voxels
-        color_sums = torch.from_numpy(_unpack_rgb(sums) if packable else sums.astype(np.float32))
-    voxels = torch.from_numpy(voxel_of_group[voxel_end - 1]).to(entries.dtype)
-    pixel_counts = torch.from_numpy(pixel_counts).to(torch.float32)
-    empty = torch.empty(0, dtype=torch.int64)
-    if not with_pairs:
-        return FrameVoxels(voxels, pixel_counts, empty, empty, empty.float(), color_sums)
-    pair_voxel = torch.from_numpy(
-        np.repeat(np.arange(len(voxel_end)), np.diff(voxel_end, prepend=0))
+    none = np.zeros(0, np.int64)
+    cls = none if labels is None else labels.cls.numpy()
+    weights = none.astype(np.float32)
+    if labels is not None and labels.weight is not None:
+        weights = labels.weight.numpy()
+    rgb = np.zeros((0, 3), np.uint8) if colors is None else colors.numpy()
+    voxels, counts, sums, pair_voxel, pair_cls, geo = (
+        torch.from_numpy(x) for x in group_frame(keys.numpy(), sentinel, cls, weights, rgb)
     )
-    mass = group_counts
-    if weights is not None:
-        mass = _segment_sums(_segment_sums(weights.numpy(), run_end)[order], group_end)
-    geo = torch.from_numpy(mass).to(torch.float32).div_(pixel_counts.index_select(0, pair_voxel))
-    cls = torch.from_numpy(group_keys - voxel_of_group * c)  # numpy's int % is ~10x slower
-    return FrameVoxels(voxels, pixel_counts, pair_voxel, cls, geo, color_sums)
-
-
-def _segment_ends(sorted_values: np.ndarray) -> np.ndarray:
-    """Exclusive ends of the runs of equal values in a sorted array."""
-    if not len(sorted_values):
-        return np.zeros(0, dtype=np.int64)
-    change = np.flatnonzero(sorted_values[1:] != sorted_values[:-1]) + 1
-    return np.concatenate((change, [len(sorted_values)]))
-
-
-_FIELD = 21
-_PACKED_PIXELS = (2**_FIELD - 1) // 255  # pixels of 255 one 21-bit field can sum: 8224
-
-
-def _pack_rgb(rgb: np.ndarray) -> np.ndarray:
-    """uint8 ``(N, 3)`` -> uint64 ``r << 42 | g << 21 | b``.
-
-    Sums stay exact per field for fewer than 8224 pixels; running totals may
-    wrap (unsigned: modulo 2**64), their differences do not. One float64
-    matrix-vector product packs all three channels in one pass (every value
-    is an integer below 2**50, exact in float64), faster than shifting three
-    strided columns.
-    """
-    return (rgb.astype(np.float64) @ _FIELD_WEIGHTS).astype(np.uint64)
-
-
-_FIELD_WEIGHTS = np.array([2.0 ** (2 * _FIELD), 2.0**_FIELD, 1.0])
-
-
-def _unpack_rgb(packed: np.ndarray) -> np.ndarray:
-    """uint64 ``(N,)`` of :func:`_pack_rgb` sums -> float32 ``(N, 3)`` (21-bit fields: exact)."""
-    out = np.empty((len(packed), 3), np.float32)
-    out[:, 0] = packed >> np.uint64(2 * _FIELD)
-    out[:, 1] = (packed >> np.uint64(_FIELD)) & _FIELD_MASK
-    out[:, 2] = packed & _FIELD_MASK
-    return out
-
-
-_FIELD_MASK = np.uint64(2**_FIELD - 1)
-
-
-def _segment_sums(values: np.ndarray, ends: np.ndarray) -> np.ndarray:
-    """Sums over consecutive segments ending (exclusive) at ``ends``, by cumulative sums.
-
-    Exact for integers: uint64 modulo 2**64 (packed colours: wrap-around is
-    defined for unsigned), 1D integers in int64, 2D uint8 in int32 (room for
-    8.4 M pixels of 255), other integers in int64; floats in float64. This
-    beats ``np.add.reduceat`` on 2D arrays several times; the running totals
-    of 1D int64 and float64 come from ``torch.cumsum`` (zero-copy), 4-7x
-    faster than numpy's (torch's integer cumsum is signed: not for uint64).
-    """
-    if values.dtype.kind == "f":
-        dtype = np.float64
-    elif values.dtype == np.uint64:
-        dtype = np.uint64
-    elif values.ndim == 1 or values.itemsize > 1 or len(values) >= 2**23:
-        dtype = np.int64
-    else:
-        dtype = np.int32
-    if values.ndim == 1 and dtype != np.uint64:
-        totals = torch.cumsum(torch.from_numpy(values.astype(dtype, copy=False)), 0).numpy()
-    else:
-        totals = np.cumsum(values, axis=0, dtype=dtype)
-    return np.diff(totals[ends - 1], axis=0, prepend=np.zeros((1, *values.shape[1:]), dtype))
+    return FrameVoxels(voxels, counts, pair_voxel, pair_cls, geo, None if colors is None else sums)

@@ -16,10 +16,13 @@ from collections.abc import Mapping
 import numpy as np
 import torch
 
+from mass_rl.mapping.kernels import locate_and_merge
+
 __all__ = ["SparseRows", "insert_sorted", "searchsorted"]
 
 GROWTH = 1.5
 MIN_CAPACITY = 1024
+_UNSORTED = "keys must be sorted ascending and unique"
 
 
 def searchsorted(sorted_keys: torch.Tensor, values: torch.Tensor) -> torch.Tensor:
@@ -176,8 +179,14 @@ class SparseRows:
         Raises:
             ValueError: if ``keys`` are not ascending and unique.
         """
+        if keys.device.type == "cpu":
+            return self._rows_compiled(keys)
+        return self._rows_torch(keys)
+
+    def _rows_torch(self, keys: torch.Tensor) -> torch.Tensor:
+        """:meth:`rows` on any device, in tensor operations."""
         if not _ascending(keys):
-            raise ValueError("keys must be sorted ascending and unique")
+            raise ValueError(_UNSORTED)
         pos, rows, found = self._locate(keys)
         fresh = ~found
         num_fresh = int(fresh.sum())
@@ -186,17 +195,35 @@ class SparseRows:
             self._append(keys[fresh], pos[fresh])
         return rows
 
+    def _rows_compiled(self, keys: torch.Tensor) -> torch.Tensor:
+        """:meth:`rows` on the CPU: lookup and merge in one compiled pass."""
+        rows, stored, order, fresh = locate_and_merge(
+            self.keys.numpy(), self.order.numpy(), keys.numpy(), self.size
+        )
+        if fresh < 0:
+            raise ValueError(_UNSORTED)
+        if fresh:
+            self._claim(fresh)
+            self.keys, self.order = torch.from_numpy(stored), torch.from_numpy(order)
+            self.size += fresh
+        return torch.from_numpy(rows)
+
     def _append(self, keys: torch.Tensor, insert_at: torch.Tensor) -> None:
         """Merge sorted new ``keys`` given their insertion points, as rows ``size, size + 1...``."""
         size, new = self.size, len(keys)
-        if size + new > self.capacity:
-            self._reserve(max(size + new, math.ceil(GROWTH * self.capacity), MIN_CAPACITY))
-        for buffer in self.buffers.values():  # rows freed by remove() may hold old values
-            buffer[size : size + new] = 0
+        self._claim(new)
         rows = torch.arange(size, size + new, device=self.device)
         self.keys = insert_sorted(self.keys, insert_at, keys)
         self.order = insert_sorted(self.order, insert_at, rows)
         self.size = size + new
+
+    def _claim(self, new: int) -> None:
+        """Zeroed buffer rows ``size ... size + new - 1``, growing the buffers if needed."""
+        size = self.size
+        if size + new > self.capacity:
+            self._reserve(max(size + new, math.ceil(GROWTH * self.capacity), MIN_CAPACITY))
+        for buffer in self.buffers.values():  # rows freed by remove() may hold old values
+            buffer[size : size + new] = 0
 
     def _reserve(self, capacity: int) -> None:
         buffers = self._empty(capacity)

@@ -50,6 +50,7 @@ from envs.classes import CLASSES
 from mass_rl.mapping.carving import in_front_of_surface
 from mass_rl.mapping.frame import FrameVoxels, group_pixels, pixel_labels
 from mass_rl.mapping.grid import VoxelGrid
+from mass_rl.mapping.kernels import column_obstacles
 from mass_rl.mapping.projection import _world_points, check_depth, check_intrinsics, check_pose
 from mass_rl.mapping.storage import SparseRows, searchsorted
 
@@ -699,6 +700,10 @@ class SemanticVoxelMap:
                     f"columns are voxel columns: cell_size must be None, got {cell_size!r}"
                 )
             columns = self._checked_columns(columns)
+            if self.device.type == "cpu" and self.dtype == torch.float16:
+                return self._column_obstacles(
+                    columns, z_range, min_occupancy, ignore_classes, ignore_above
+                )
         cell, nx, ny = self._plan_cells(cell_size)
         rows, cells = self._band_cells(cell, ny, z_range, columns)
         solid = self._store["stats"][rows, OCCUPANCY] > min_occupancy
@@ -716,6 +721,38 @@ class SemanticVoxelMap:
         )
         out[cells[solid]] = True
         return out.view(nx, ny) if columns is None else out
+
+    def _column_obstacles(
+        self,
+        columns: torch.Tensor,
+        z_range: tuple[float, float],
+        min_occupancy: float,
+        ignore_classes: Sequence[int],
+        ignore_above: float,
+    ) -> torch.Tensor:
+        """:meth:`obstacles` of ``columns`` on the CPU: one compiled pass over their voxels."""
+        nz = self.grid.shape[2]
+        first, last = (min(max(layer, 0), nz) for layer in self._band_layers(z_range))
+        classes = tuple(int(c) for c in ignore_classes)
+        if classes:
+            _class_selection(classes, self.num_classes)  # validates them
+        limits = np.concatenate(
+            [np.array([min_occupancy, ignore_above], np.float32), self._scales.numpy()]
+        )
+        store = self._store
+        solid = column_obstacles(
+            store.keys.numpy(),
+            store.order.numpy(),
+            columns.numpy(),
+            nz,
+            first,
+            max(first, last),
+            store["stats"].numpy(),
+            store["values"].view(torch.int16).numpy().view(np.uint16),
+            np.array(classes, dtype=np.int64),
+            limits,
+        )
+        return torch.from_numpy(solid)
 
     def crop(self, lower: Sequence[int], upper: Sequence[int]) -> torch.Tensor:
         """Dense class probabilities of the voxel box ``[lower, upper)`` (zeros where unseen).

@@ -602,10 +602,24 @@ class TestSparseRows:
         assert torch.equal(merged, storage_module._insert_sorted_torch(values, at, new))
         assert torch.equal(merged, torch.sort(torch.cat([values, new])).values)
 
-    def test_keys_must_be_sorted(self):
+    def test_compiled_and_tensor_lookups_agree(self):
+        g = torch.Generator().manual_seed(3)
+        compiled, generic = (
+            SparseRows({"v": (1, torch.float32)}, key_dtype=torch.int32) for _ in "ab"
+        )
+        for _ in range(20):
+            keys = torch.unique(torch.randint(0, 5000, (300,), generator=g)).to(torch.int32)
+            assert torch.equal(compiled._rows_compiled(keys), generic._rows_torch(keys))
+            assert torch.equal(compiled.keys, generic.keys)
+            assert torch.equal(compiled.order, generic.order)
+        assert compiled.size == generic.size > 3000
+
+    @pytest.mark.parametrize("keys", [[3, 3], [5, 2]])
+    def test_keys_must_be_sorted(self, keys):
         store = SparseRows({"v": (1, torch.float32)}, key_dtype=torch.int64)
-        with pytest.raises(ValueError, match="sorted"):
-            store.rows(torch.tensor([3, 3]))
+        for rows in (store.rows, store._rows_torch):
+            with pytest.raises(ValueError, match="sorted"):
+                rows(torch.tensor(keys))
 
 
 class TestFrameGrouping:
@@ -642,28 +656,39 @@ class TestFrameGrouping:
 
     @pytest.mark.parametrize("seed", [0, 1, 2])
     @pytest.mark.parametrize("with_pairs", [True, False])
-    def test_cpu_fast_path_equals_the_torch_reference(self, seed, with_pairs):
+    @pytest.mark.parametrize("float_colors", [False, True])
+    def test_compiled_cpu_path_equals_the_torch_reference(self, seed, with_pairs, float_colors):
         g = torch.Generator().manual_seed(seed)
         runs = torch.randint(1, 9, (400,), generator=g)  # runs of equal keys, as in images
-        entries = torch.repeat_interleave(torch.randint(0, 330, (400,), generator=g), runs)
-        entries = entries.to(torch.int32)  # keys >= 300 play dropped pixels
-        weights = torch.rand(len(entries), generator=g) if seed else None
-        colors = torch.randint(0, 256, (len(entries), 3), generator=g, dtype=torch.uint8)
+        keys = torch.repeat_interleave(torch.randint(0, 110, (400,), generator=g), runs)
+        keys = torch.where(keys >= 100, 100, keys).to(torch.int32)  # 100: dropped pixels
+        cls = torch.randint(0, 3, (len(keys),), generator=g)
+        weights = torch.rand(len(keys), generator=g) if seed else None
+        colors = torch.randint(0, 256, (len(keys), 3), generator=g, dtype=torch.uint8)
+        colors = colors.float() / 255 if float_colors else colors
+        labels = PixelLabels(cls, weights) if with_pairs else None
+        fast = group_pixels(keys, sentinel=100, num_classes=3, labels=labels, colors=colors)
         c = 3 if with_pairs else 1
-        fast = frame_module._frame_numpy(entries, weights, colors, 300, c, with_pairs)
-        groups = frame_module._groups_torch(entries, weights, colors)
-        reference = frame_module._voxels_of(groups, 300, c, with_pairs)
-        for name in ("keys", "pixel_counts", "pair_voxel", "pair_cls", "color_sums"):
-            assert torch.equal(getattr(fast, name), getattr(reference, name)), name
+        entries = keys * c + (cls if with_pairs else 0)
+        groups = frame_module._groups_torch(entries, weights if with_pairs else None, colors)
+        reference = frame_module._voxels_of(groups, 100 * c, c, with_pairs)
+        assert len(fast.keys) > 50 and (len(fast.pair_cls) > len(fast.keys)) == with_pairs
+        for name in ("keys", "pixel_counts", "pair_voxel", "pair_cls"):
+            assert torch.equal(getattr(fast, name).long(), getattr(reference, name).long()), name
         torch.testing.assert_close(fast.pair_geo, reference.pair_geo)
+        torch.testing.assert_close(fast.color_sums, reference.color_sums)
 
-    def test_cpu_fast_path_with_huge_voxels_and_float_colours(self):
-        entries = torch.tensor([3] * 9000 + [5] * 10, dtype=torch.int32)  # > 8224 pixels of 255
+    def test_huge_voxels_sum_their_colours_exactly(self):
+        keys = torch.tensor([3] * 9000 + [5] * 10, dtype=torch.int32)
         colors = torch.full((9010, 3), 255, dtype=torch.uint8)
-        fast = frame_module._frame_numpy(entries, None, colors, 9, 1, False)
-        assert fast.color_sums.tolist() == [[9000 * 255] * 3, [10 * 255] * 3]
-        floats = frame_module._frame_numpy(entries, None, colors.float() / 255, 9, 1, False)
-        torch.testing.assert_close(floats.color_sums, torch.tensor([[9000.0] * 3, [10.0] * 3]))
+        frame = group_pixels(keys, sentinel=9, num_classes=1, labels=None, colors=colors)
+        assert frame.color_sums.tolist() == [[9000 * 255] * 3, [10 * 255] * 3]
+
+    def test_every_pixel_dropped(self):
+        keys = torch.full((6,), 9, dtype=torch.int32)
+        labels = PixelLabels(torch.zeros(6, dtype=torch.int64), None)
+        frame = group_pixels(keys, sentinel=9, num_classes=2, labels=labels)
+        assert len(frame.keys) == len(frame.pair_geo) == 0 and frame.color_sums is None
 
 
 # -- a simulator walkthrough -------------------------------------------------------------------
