@@ -11,7 +11,9 @@ Prints JSON lines ``{"bench": "agent_overhead", "name", "value", "unit", ...}``:
   call on the episode's two final maps (goal <= 100).
 
 The agent runs whole val episodes at 224x224 with ground-truth segmentation
-and frontier search, one torch thread, each step timed on both sides.
+and frontier search, one torch thread, each step timed on both sides, after
+one untimed episode (a process's first frames load the compiled map kernels,
+about 0.15 s once).
 
 Usage::
 
@@ -76,6 +78,7 @@ def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
     keys = split_tasks("val")[: 1 if quick else 3]
     sim = RearrangeSim(width=width, height=height, privileged=True)
     try:
+        _episode(sim, keys[0], seed)  # untimed: the first frames load the compiled kernels
         results = [_episode(sim, key, seed) for key in keys]
     finally:
         sim.close()

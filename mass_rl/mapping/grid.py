@@ -164,10 +164,25 @@ class VoxelGrid:
             >>> VoxelGrid().cell_coordinates(torch.tensor([-8.0, 7.99, 0.03])).tolist()
             [0.0, 319.0, 3.0]
         """
+        scale, offset = self.cell_transform()
+        # Two float32 roundings, a product then a sum (never a fused multiply-add), so
+        # that the compiled key kernel (mass_rl.mapping.kernels) computes the same cells.
+        cells = torch.mul(points, self._axis([scale] * 3, points, dim), out=out)
+        return cells.add_(self._axis(offset, points, dim)).floor_()
+
+    def cell_transform(self) -> tuple[float, tuple[float, float, float]]:
+        """``(scale, offset)`` of :meth:`cell_coordinates`: ``floor(p * scale + offset)``.
+
+        Returns:
+            ``1 / voxel_size`` and ``-lower / voxel_size``, to be rounded to the points'
+            dtype before use.
+
+        Examples:
+            >>> VoxelGrid().cell_transform()
+            (20.0, (160.0, 160.0, 2.5))
+        """
         scale = 1.0 / self.voxel_size
-        offset = self._axis([-v * scale for v in self.lower], points, dim)
-        # One fused multiply-add pass (this runs on every pixel of every frame).
-        return torch.add(offset, points, alpha=scale, out=out).floor_()
+        return scale, tuple(-v * scale for v in self.lower)
 
     def index_to_world(self, index: torch.Tensor, *, dim: int = -1) -> torch.Tensor:
         """World coordinates of voxel centres.

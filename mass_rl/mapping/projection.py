@@ -23,6 +23,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
+from mass_rl.mapping import kernels
 from mass_rl.mapping.grid import VoxelGrid
 
 __all__ = [
@@ -203,20 +204,6 @@ def _valid_depth(depth: torch.Tensor, max_range: float) -> torch.Tensor:
     return valid if math.isfinite(max_range) else valid & torch.isfinite(depth)
 
 
-def _clean_depth(flat: torch.Tensor, max_range: float) -> tuple[torch.Tensor, torch.Tensor]:
-    """The mask of usable depth, and the depth with the other pixels set to 0."""
-    if flat.device.type != "cpu":
-        valid = _valid_depth(flat, max_range)
-        return valid, torch.where(valid, flat, 0.0)
-    # The same tests in numpy (zero-copy): torch's CPU comparisons and selects are 3-9x
-    # slower on a frame's pixels. A Python float compares as float32 in both.
-    depth = flat.numpy()
-    valid = (depth > 0) & (depth <= max_range)
-    if not math.isfinite(max_range):
-        valid &= np.isfinite(depth)
-    return torch.from_numpy(valid), torch.from_numpy(np.where(valid, depth, np.float32(0)))
-
-
 def _check_max_range(max_range: float) -> float:
     if not float(max_range) > 0:
         raise ValueError(f"max_range must be a positive number of metres, got {max_range!r}")
@@ -261,12 +248,42 @@ def world_points(
 def _world_points(
     depth: torch.Tensor, k: torch.Tensor, pose: torch.Tensor, max_range: float
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """:func:`world_points` on inputs already checked (the per-frame hot path)."""
-    valid, clean = _clean_depth(depth.reshape(-1), max_range)
+    """:func:`world_points` on inputs already checked: compiled on the CPU."""
+    if depth.device.type != "cpu":
+        return _world_points_torch(depth, k, pose, max_range)
+    points, valid = kernels.world_points(*camera_inputs(depth, k, pose, max_range))
+    return torch.from_numpy(points), torch.from_numpy(valid)
+
+
+def camera_inputs(
+    depth: torch.Tensor, k: torch.Tensor, pose: torch.Tensor, max_range: float
+) -> tuple[np.ndarray, ...]:
+    """The compiled kernels' arguments for a frame: depth, rays, rotation, position, range."""
     rays = _checked_rays(k, *depth.shape)
-    # (R @ rays) * depth + t: one 3x3 matmul, then broadcasts, all in (3, HW) layout.
-    points = (_rotation(pose) @ rays).mul_(clean).add_(pose[:3, None])
-    return points, valid
+    position = pose[:3].contiguous()
+    return (
+        depth.reshape(-1).numpy(),
+        rays.numpy(),
+        _rotation(pose).numpy(),
+        position.numpy(),
+        np.float32(max_range),
+    )
+
+
+def _world_points_torch(
+    depth: torch.Tensor, k: torch.Tensor, pose: torch.Tensor, max_range: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """:func:`world_points` in tensor operations (any device): the twin of the compiled one."""
+    flat = depth.reshape(-1)
+    valid = _valid_depth(flat, max_range)
+    clean = torch.where(valid, flat, 0.0)
+    rays, rotation = _checked_rays(k, *depth.shape), _rotation(pose)
+    # (R @ rays) * depth + t one float32 rounding at a time, in the compiled kernel's order
+    # (a matmul may sum or fuse differently): both give the same points to the bit.
+    points = rotation[:, 0:1] * rays[0]
+    points += rotation[:, 1:2] * rays[1]
+    points += rotation[:, 2:3] * rays[2]
+    return points.mul_(clean).add_(pose[:3, None]), valid
 
 
 def _rotation(pose: torch.Tensor) -> torch.Tensor:

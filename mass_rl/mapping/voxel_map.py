@@ -50,8 +50,20 @@ from envs.classes import CLASSES
 from mass_rl.mapping.carving import in_front_of_surface
 from mass_rl.mapping.frame import FrameVoxels, group_pixels, pixel_labels
 from mass_rl.mapping.grid import VoxelGrid
-from mass_rl.mapping.kernels import column_obstacles
-from mass_rl.mapping.projection import _world_points, check_depth, check_intrinsics, check_pose
+from mass_rl.mapping.kernels import (
+    add_to_halves,
+    column_obstacles,
+    fuse_stats,
+    pixel_keys,
+    scale_halves,
+)
+from mass_rl.mapping.projection import (
+    _world_points,
+    camera_inputs,
+    check_depth,
+    check_intrinsics,
+    check_pose,
+)
 from mass_rl.mapping.storage import SparseRows, searchsorted
 
 __all__ = ["SemanticVoxelMap"]
@@ -427,6 +439,14 @@ class SemanticVoxelMap:
         self, depth: torch.Tensor, intrinsics: torch.Tensor, pose: torch.Tensor
     ) -> torch.Tensor:
         """Each pixel's voxel key; dropped pixels get the sentinel (sorted last)."""
+        if self.device.type == "cpu":
+            return self._pixel_keys_compiled(depth, intrinsics, pose)
+        return self._pixel_keys_torch(depth, intrinsics, pose)
+
+    def _pixel_keys_torch(
+        self, depth: torch.Tensor, intrinsics: torch.Tensor, pose: torch.Tensor
+    ) -> torch.Tensor:
+        """:meth:`_pixel_keys` in tensor operations (any device)."""
         grid = self.grid
         points, valid = _world_points(depth, intrinsics, pose, self.max_range)
         if self._ravel is None:  # keys beyond float32's exact integers: integer arithmetic
@@ -441,43 +461,101 @@ class SemanticVoxelMap:
         margin = torch.sub(self._last, cell).mul_(cell).amin(0)
         return _keys_or_sentinel(keys, valid, margin, self._sentinel).to(grid.key_dtype)
 
+    def _pixel_keys_compiled(
+        self, depth: torch.Tensor, intrinsics: torch.Tensor, pose: torch.Tensor
+    ) -> torch.Tensor:
+        """:meth:`_pixel_keys` in one compiled pass: the same keys, with no temporaries."""
+        scale, offset = self.grid.cell_transform()
+        keys = np.empty(depth.numel(), torch.empty(0, dtype=self.grid.key_dtype).numpy().dtype)
+        pixel_keys(
+            *camera_inputs(depth, intrinsics, pose, self.max_range),
+            np.array([scale, *offset], np.float32),
+            np.array(self.grid.shape, np.int64),
+            self._sentinel,
+            keys,
+        )
+        return torch.from_numpy(keys)
+
     def _fuse(
         self, rows: torch.Tensor, frame: FrameVoxels, colors: tuple[torch.Tensor, float] | None
     ) -> None:
         """Eq. 1 on the observed rows, plus occupancy, counts and colour."""
-        eps = self.epsilon
-        stats = self._store["stats"].index_select(0, rows)
-        # occupancy * eps + (1 - eps), count + 1, age + 1 (the decay m * eps of every class).
-        stats[:, OCCUPANCY:].mul_(self._observe_mul).add_(self._observe_add)
-        if colors is not None:
-            frame_mean = frame.color_sums.div_(frame.pixel_counts.div(colors[1]).unsqueeze(1))
-            mean = stats[:, RGB]
-            mean.add_(frame_mean.sub_(mean).div_(stats[:, COUNT : COUNT + 1]))
-        scale = self._scale(stats[:, AGE])
-        if len(frame.pair_cls):
+        on_cpu = self.device.type == "cpu"
+        fuse_stats = self._fuse_stats_compiled if on_cpu else self._fuse_stats_torch
+        at, added, due, due_scale = fuse_stats(rows, frame, None if colors is None else colors[1])
+        if self._halves is not None:
+            add_to_halves(self._halves.reshape(-1), at.numpy(), added.numpy())
+        elif len(at):
             # index_select / index_copy_ rather than advanced indexing: about 3x less
             # overhead per call, which counts at a few thousand pairs a frame.
             flat = self._store["values"].view(-1)
-            at = rows.index_select(0, frame.pair_voxel).mul_(self.num_classes).add_(frame.pair_cls)
-            # + v_geo * (1 - eps), divided by the row's scale; pairs are unique: no write clash.
-            added = frame.pair_geo.mul(1.0 - eps).div_(scale.index_select(0, frame.pair_voxel))
             flat.index_copy_(0, at, flat.index_select(0, at).float().add_(added).to(self.dtype))
-        self._rescale(rows, stats, scale)
+        self._fold(due, due_scale)
+
+    @property
+    def _halves(self) -> np.ndarray | None:
+        """The class values as float16 bit patterns for the compiled kernels (None: other dtype)."""
+        if self.device.type != "cpu" or self.dtype != torch.float16:
+            return None
+        return self._store["values"].view(torch.int16).numpy().view(np.uint16)
+
+    def _fuse_stats_compiled(
+        self, rows: torch.Tensor, frame: FrameVoxels, color_scale: float | None
+    ) -> tuple[torch.Tensor, ...]:
+        """:meth:`_fuse_stats_torch` on the CPU, in one compiled pass (the same float32 steps)."""
+        sums = np.zeros((0, 3), np.float32) if color_scale is None else frame.color_sums.numpy()
+        out = fuse_stats(
+            self._store["stats"].numpy(),
+            rows.numpy(),
+            frame.pixel_counts.numpy(),
+            sums,
+            np.float32(1.0 if color_scale is None else color_scale),
+            frame.pair_voxel.numpy(),
+            frame.pair_cls.numpy(),
+            frame.pair_geo.numpy(),
+            np.array([self.epsilon, 1.0 - self.epsilon], np.float32),
+            self._scales.numpy(),
+            self.num_classes,
+        )
+        return tuple(torch.from_numpy(x) for x in out)
+
+    def _fuse_stats_torch(
+        self, rows: torch.Tensor, frame: FrameVoxels, color_scale: float | None
+    ) -> tuple[torch.Tensor, ...]:
+        """Eq. 1 on the rows' stats; the pairs' flat value positions and increments.
+
+        Returns ``(at, added, due, due_scale)`` as :func:`~mass_rl.mapping.kernels.fuse_stats`.
+        """
+        stats = self._store["stats"].index_select(0, rows)
+        # occupancy * eps + (1 - eps), count + 1, age + 1 (the decay m * eps of every class).
+        stats[:, OCCUPANCY:].mul_(self._observe_mul).add_(self._observe_add)
+        if color_scale is not None:
+            frame_mean = frame.color_sums.div(frame.pixel_counts.div(color_scale).unsqueeze(1))
+            mean = stats[:, RGB]
+            mean.add_(frame_mean.sub_(mean).div_(stats[:, COUNT : COUNT + 1]))
+        scale = self._scale(stats[:, AGE])
+        at = rows.index_select(0, frame.pair_voxel).mul_(self.num_classes).add_(frame.pair_cls)
+        # + v_geo * (1 - eps), divided by the row's scale; pairs are unique: no write clash.
+        added = frame.pair_geo.mul(1.0 - self.epsilon).div_(scale.index_select(0, frame.pair_voxel))
+        due = (stats[:, AGE] >= self._max_age).nonzero().squeeze(1)
+        stats[:, AGE].index_fill_(0, due, 0.0)
         self._store["stats"].index_copy_(0, rows, stats)
+        return at, added, rows.index_select(0, due), scale.index_select(0, due)
 
     def _scale(self, age: torch.Tensor) -> torch.Tensor:
         """``eps ** age`` by table lookup: exact, and much faster than ``torch.pow`` on CPU."""
         return self._scales.index_select(0, age.to(torch.int64))
 
-    def _rescale(self, rows: torch.Tensor, stats: torch.Tensor, scale: torch.Tensor) -> None:
-        """Fold the scale into the values of rows that reached ``_max_age`` (``stats`` in place)."""
-        due = (stats[:, AGE] >= self._max_age).nonzero().squeeze(1)
-        if not len(due):
+    def _fold(self, rows: torch.Tensor, scale: torch.Tensor) -> None:
+        """Fold each row's scale into its class values (its age was reset to 0)."""
+        if not len(rows):
             return
-        values, due_rows = self._store["values"], rows.index_select(0, due)
-        folded = values.index_select(0, due_rows).float().mul_(scale.index_select(0, due)[:, None])
-        values.index_copy_(0, due_rows, folded.to(self.dtype))
-        stats[:, AGE].index_fill_(0, due, 0.0)
+        if self._halves is not None:
+            scale_halves(self._halves, rows.numpy(), scale.numpy())
+            return
+        values = self._store["values"]
+        folded = values.index_select(0, rows).float().mul_(scale[:, None])
+        values.index_copy_(0, rows, folded.to(self.dtype))
 
     # -- free-space carving ----------------------------------------------------------------------
     def _carve(
@@ -506,7 +584,9 @@ class SemanticVoxelMap:
         stats = store["stats"].index_select(0, rows)
         stats[:, AGE].add_(1.0)
         stats[:, OCCUPANCY].mul_(eps)
-        self._rescale(rows, stats, self._scale(stats[:, AGE]))
+        due = (stats[:, AGE] >= self._max_age).nonzero().squeeze(1)
+        self._fold(rows.index_select(0, due), self._scale(stats[:, AGE]).index_select(0, due))
+        stats[:, AGE].index_fill_(0, due, 0.0)
         store["stats"].index_copy_(0, rows, stats)
         store.remove(rows[stats[:, OCCUPANCY] < self.prune_below])
         return keys
@@ -700,7 +780,7 @@ class SemanticVoxelMap:
                     f"columns are voxel columns: cell_size must be None, got {cell_size!r}"
                 )
             columns = self._checked_columns(columns)
-            if self.device.type == "cpu" and self.dtype == torch.float16:
+            if self._halves is not None:
                 return self._column_obstacles(
                     columns, z_range, min_occupancy, ignore_classes, ignore_above
                 )
@@ -748,7 +828,7 @@ class SemanticVoxelMap:
             first,
             max(first, last),
             store["stats"].numpy(),
-            store["values"].view(torch.int16).numpy().view(np.uint16),
+            self._halves,
             np.array(classes, dtype=np.int64),
             limits,
         )

@@ -26,7 +26,9 @@ from mass_rl.mapping import (
     pixel_rays,
 )
 from mass_rl.mapping import frame as frame_module
+from mass_rl.mapping import projection as projection_module
 from mass_rl.mapping import storage as storage_module
+from mass_rl.mapping.voxel_map import COUNT
 
 C = 6  # classes in the small maps
 BOX, OTHER = 3, 4  # class indices used for boxes
@@ -369,6 +371,45 @@ class TestScenes:
             _dense_update(dense, grid, depth, k, pose, cls, conf, eps)
         ours = vmap.crop((0, 0, 0), grid.shape).permute(1, 2, 3, 0).reshape(-1, C)
         torch.testing.assert_close(ours.double(), dense, atol=tol, rtol=0)
+
+    @pytest.mark.parametrize("max_range", [4.0, math.inf])
+    def test_compiled_and_tensor_keys_agree_to_the_bit(self, max_range):
+        g = torch.Generator().manual_seed(2)
+        grid = VoxelGrid.from_bounds((-1.0, -2.0, -0.05), (3.0, 2.0, 1.55), voxel_size=0.05)
+        vmap = SemanticVoxelMap(grid=grid, num_classes=C, max_range=max_range)
+        k = intrinsics(48, 40, 80.0)
+        for _ in range(5):
+            pose = SIDE_POSE + torch.randn(5, generator=g) * 0.2
+            depth = torch.rand(40, 48, generator=g) * 6  # many points off the grid
+            depth[:2] = torch.tensor([0.0, math.nan, math.inf, -1.0]).repeat(24).view(2, 48)
+            compiled = vmap._pixel_keys_compiled(depth, k, pose)
+            assert torch.equal(compiled, vmap._pixel_keys_torch(depth, k, pose))
+            assert 0 < (compiled < vmap._sentinel).sum() < depth.numel() - 96
+            points, valid = projection_module._world_points(depth, k, pose, max_range)
+            twin = projection_module._world_points_torch(depth, k, pose, max_range)
+            assert torch.equal(points, twin[0]) and torch.equal(valid, twin[1])
+
+    @pytest.mark.parametrize("dtype", [torch.float16, torch.float32])
+    def test_compiled_and_tensor_fusion_agree_to_the_bit(self, dtype):
+        k = intrinsics(24, 24, 90.0)
+        g = torch.Generator().manual_seed(1)
+        maps = [SemanticVoxelMap(num_classes=C, dtype=dtype, epsilon=0.1) for _ in range(2)]
+        maps[1]._fuse_stats_compiled = maps[1]._fuse_stats_torch  # the tensor twin
+        for step in range(30):  # rows seen 30 times get rescaled
+            pose = SIDE_POSE + torch.randn(5, generator=g) * torch.tensor(
+                [0.05, 0.05, 0, 0.05, 0.05]
+            )
+            depth, cls = render(pose, k, 24, 24, [(BOX_LO, BOX_HI, 1 + step % (C - 1))])
+            conf = 0.7 + 0.3 * torch.rand(24, 24, generator=g)
+            rgb = torch.randint(0, 256, (24, 24, 3), generator=g, dtype=torch.uint8)
+            rgb = rgb if step % 2 else rgb.float() / 255
+            for vmap in maps:
+                vmap.update(depth, k, pose, class_index=cls, confidence=conf, rgb=rgb)
+        compiled, tensor = (vmap._store for vmap in maps)
+        counts = compiled["stats"][: compiled.size, COUNT]
+        assert compiled.size > 50 and (counts > maps[0]._max_age).any()  # rescaled rows
+        for name in ("stats", "values"):
+            assert torch.equal(compiled[name], tensor[name]), name
 
     def test_deterministic(self):
         k = intrinsics()
