@@ -16,7 +16,7 @@ from typing import NamedTuple
 import numpy as np
 import torch
 
-from mass_rl.mapping.kernels import group_frame
+from mass_rl.mapping import kernels
 
 __all__ = ["FrameVoxels", "PixelLabels", "group_pixels", "pixel_labels"]
 
@@ -148,28 +148,52 @@ def _from_index(
         )
     if cls.is_floating_point() or cls.is_complex() or cls.dtype == torch.bool:
         raise ValueError(f"class_index must hold integers, got dtype {cls.dtype}")
-    cls = cls.reshape(-1).to(torch.int64)
-    low, high = (int(v) for v in torch.aminmax(cls)) if cls.numel() else (0, 0)
+    conf = None
+    if confidence is not None:
+        conf = torch.as_tensor(confidence, device=device)
+        if tuple(conf.shape) != tuple(shape):
+            raise ValueError(
+                f"confidence must have the depth's shape {tuple(shape)}, got {tuple(conf.shape)}"
+            )
+        conf = conf.reshape(-1).to(torch.float32)
+    from_index = _index_labels_compiled if cls.device.type == "cpu" else _index_labels_torch
+    labels, low, high = from_index(cls.reshape(-1), conf, threshold, one_hot)
     if low < -1 or high >= num_classes:
         raise ValueError(
             f"class_index values must be in [-1, {num_classes}) for num_classes={num_classes}"
             f" (-1 = no detection), got values in [{low}, {high}]"
         )
-    if confidence is None and low >= 0:  # confidence 1 passes every threshold in [0, 1]
-        return PixelLabels(cls, None)
+    return labels
+
+
+def _index_labels_compiled(
+    cls: torch.Tensor, conf: torch.Tensor | None, threshold: float, one_hot: bool
+) -> tuple[PixelLabels, int, int]:
+    """:func:`_index_labels_torch` on the CPU, in one compiled pass."""
+    none = np.zeros(0, np.float32)
+    out, weight, low, high = kernels.index_labels(
+        cls.numpy(), none if conf is None else conf.numpy(), np.float32(threshold), one_hot
+    )
+    if conf is None and low >= 0:  # confidence 1 passes every threshold in [0, 1]
+        return PixelLabels(torch.from_numpy(out), None), int(low), int(high)
+    return PixelLabels(torch.from_numpy(out), torch.from_numpy(weight)), int(low), int(high)
+
+
+def _index_labels_torch(
+    cls: torch.Tensor, conf: torch.Tensor | None, threshold: float, one_hot: bool
+) -> tuple[PixelLabels, int, int]:
+    """Labels of flat class indices and confidences, and the smallest and largest index."""
+    cls = cls.to(torch.int64)
+    low, high = (int(v) for v in torch.aminmax(cls)) if cls.numel() else (0, 0)
+    if conf is None and low >= 0:  # confidence 1 passes every threshold in [0, 1]
+        return PixelLabels(cls, None), low, high
     detected = cls >= 0
-    if confidence is None:
-        return PixelLabels(cls.clamp(min=0), detected.to(torch.float32))
-    conf = torch.as_tensor(confidence, device=device)
-    if tuple(conf.shape) != tuple(shape):
-        raise ValueError(
-            f"confidence must have the depth's shape {tuple(shape)}, got {tuple(conf.shape)}"
-        )
-    conf = conf.reshape(-1).to(torch.float32)
+    if conf is None:
+        return PixelLabels(cls.clamp(min=0), detected.to(torch.float32)), low, high
     passed = detected & (conf >= threshold)
     weight = passed.to(torch.float32) if one_hot else conf * passed
     # -1 carries weight 0; clamping keeps it a valid class index.
-    return PixelLabels(cls.clamp(min=0), weight)
+    return PixelLabels(cls.clamp(min=0), weight), low, high
 
 
 def _from_probs(
@@ -319,6 +343,6 @@ def _frame_compiled(
         weights = labels.weight.numpy()
     rgb = np.zeros((0, 3), np.uint8) if colors is None else colors.numpy()
     voxels, counts, sums, pair_voxel, pair_cls, geo = (
-        torch.from_numpy(x) for x in group_frame(keys.numpy(), sentinel, cls, weights, rgb)
+        torch.from_numpy(x) for x in kernels.group_frame(keys.numpy(), sentinel, cls, weights, rgb)
     )
     return FrameVoxels(voxels, counts, pair_voxel, pair_cls, geo, None if colors is None else sums)

@@ -510,3 +510,48 @@ def pixel_keys(depth, rays, rotation, translation, max_range, transform, shape, 
         inside = (cx >= 0) & (cx < nx) & (cy >= 0) & (cy < ny) & (cz >= 0) & (cz < nz)
         key = (np.int64(cx) * ny + np.int64(cy)) * nz + np.int64(cz) if inside else sentinel
         keys[i] = key if _usable(d, max_range, finite_range) else sentinel
+
+
+@numba.njit(cache=True, nogil=True)
+def index_labels(class_index, confidence, threshold, one_hot):
+    """Per-pixel class and mass from class indices (-1: no detection) and confidences.
+
+    Args:
+        class_index: integer ``(N,)`` classes.
+        confidence: float32 ``(N,)`` probabilities of those classes, or ``(0,)`` for 1.
+        threshold: float32; a class enters where its confidence is ``>= threshold``.
+        one_hot: mass 1 instead of the confidence where it passes.
+
+    Returns:
+        ``(cls, weight, low, high)``: int64 classes (-1 made 0), float32 mass (0 for
+        -1 and below the threshold), and the smallest and largest class index given
+        (0, 0 for no pixels).
+    """
+    n = len(class_index)
+    cls = np.empty(n, np.int64)
+    weight = np.empty(n, np.float32)
+    low = high = class_index[0] if n else 0
+    for i in range(n):
+        c = class_index[i]
+        low, high = min(low, c), max(high, c)
+        cls[i] = max(c, 0)
+        passed = c >= 0
+        if len(confidence):
+            passed &= confidence[i] >= threshold
+            weight[i] = (np.float32(1.0) if one_hot else confidence[i]) if passed else 0.0
+        else:
+            weight[i] = 1.0 if passed else 0.0
+    return cls, weight, np.int64(low), np.int64(high)
+
+
+@numba.njit(cache=True, nogil=True)
+def key_columns(keys, nz):
+    """The columns ``key // nz`` of ascending keys, each once (ascending)."""
+    columns = np.empty(len(keys), np.int64)
+    n = 0
+    for key in keys:
+        column = np.int64(key) // nz
+        if n == 0 or columns[n - 1] != column:
+            columns[n] = column
+            n += 1
+    return columns[:n]

@@ -226,7 +226,11 @@ class SparseRows:
             buffer[size : size + new] = 0
 
     def _reserve(self, capacity: int) -> None:
-        buffers = self._empty(capacity)
+        # Uninitialised: rows past ``size`` are zeroed when claimed.
+        buffers = {
+            name: torch.empty(capacity, width, dtype=dtype, device=self.device)
+            for name, (width, dtype) in self.columns.items()
+        }
         for name, buffer in buffers.items():
             buffer[: self.size] = self.buffers[name][: self.size]
         self.buffers = buffers

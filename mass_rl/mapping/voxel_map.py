@@ -54,6 +54,7 @@ from mass_rl.mapping.kernels import (
     add_to_halves,
     column_obstacles,
     fuse_stats,
+    key_columns,
     pixel_keys,
     scale_halves,
 )
@@ -257,10 +258,12 @@ class SemanticVoxelMap:
             >>> vmap.touched_columns().tolist()  # columns (200, 159) and (200, 160)
             [64159, 64160]
         """
-        columns = self._touched.to(torch.int64) // self.grid.shape[2]
+        nz, keys = self.grid.shape[2], self._touched
         if self.carve_free_space:  # two ascending parts: the frame's keys, then the carved
-            columns = columns.sort().values
-        return torch.unique_consecutive(columns)  # 3x faster than unique on sorted keys
+            keys = keys.sort().values
+        if keys.device.type == "cpu":
+            return torch.from_numpy(key_columns(keys.numpy(), nz))
+        return torch.unique_consecutive(keys.to(torch.int64) // nz)
 
     @property
     def num_voxels(self) -> int:

@@ -36,6 +36,7 @@ from scipy.sparse import coo_matrix, csr_matrix
 
 from envs.scenes.layout import AGENT_RADIUS, GRID_STEP
 from mass_rl.mapping import VoxelGrid
+from mass_rl.navigation.kernels import write_columns
 from mass_rl.navigation.lattice import Cell, Lattice
 
 __all__ = ["Traversability"]
@@ -147,10 +148,8 @@ class Traversability:
         grid = self._checked(obstacles, "obstacles")
         if seen is not None:
             seen = self._checked(seen, "seen")
-            self._seen = self._write(self._padded_seen, seen.ravel(), None, self._seen)
-        self._map_blocked = self._write(
-            self._padded_obstacles, grid.ravel(), None, self._map_blocked
-        )
+            self._seen = self._write(self._padded_seen, seen.ravel(), self._seen)
+        self._map_blocked = self._write(self._padded_obstacles, grid.ravel(), self._map_blocked)
         return self._refresh()
 
     def update_columns(
@@ -192,8 +191,10 @@ class Traversability:
         values = self._column_values(obstacles, columns, "obstacles")
         if seen is not None:
             seen = self._column_values(seen, columns, "seen")
-            self._seen = self._write(self._padded_seen, seen, columns, self._seen)
-        self._map_blocked = self._write(self._padded_obstacles, values, columns, self._map_blocked)
+            self._seen = self._write_columns(self._padded_seen, seen, columns, self._seen)
+        self._map_blocked = self._write_columns(
+            self._padded_obstacles, values, columns, self._map_blocked
+        )
         return self._refresh()
 
     def mark_blocked(self, cell: Cell, neighbour: Cell) -> None:
@@ -297,10 +298,8 @@ class Traversability:
             )
         return values
 
-    def _write(
-        self, padded: np.ndarray, values: np.ndarray, columns: np.ndarray | None, hits: np.ndarray
-    ) -> np.ndarray:
-        """Write ``values`` to ``columns`` (None: all) of a padded grid; its disk test after.
+    def _write(self, padded: np.ndarray, values: np.ndarray, hits: np.ndarray) -> np.ndarray:
+        """Write a whole grid's ``values`` into a padded grid; its disk test after.
 
         Returns ``_in_disk`` of the new grid, given ``hits``, that of the old one: only the
         cells near changed columns are redone, in a new array whenever something changed
@@ -308,15 +307,10 @@ class Traversability:
         """
         half, ny = len(self._footprint) // 2, self.grid.shape[1]
         interior = padded[half:-half, half:-half]
-        if columns is None:
-            changed = np.flatnonzero(values != interior.ravel())
-            values = values[changed]
-        else:
-            differs = values != interior[np.divmod(columns, ny)]
-            changed, values = columns[differs], values[differs]
+        changed = np.flatnonzero(values != interior.ravel())
         if not len(changed):
             return hits
-        interior[np.divmod(changed, ny)] = values
+        interior[np.divmod(changed, ny)] = values[changed]
         cells = self._cells_near(changed)
         # Gathering the footprint cell by cell costs about 3x the full test's strided ORs
         # per cell: beyond a quarter of the cells the full test is cheaper.
@@ -325,6 +319,23 @@ class Traversability:
         hits = hits.copy()
         hits.flat[cells] = self._in_disk_at(padded, cells)
         return hits
+
+    def _write_columns(
+        self, padded: np.ndarray, values: np.ndarray, columns: np.ndarray, hits: np.ndarray
+    ) -> np.ndarray:
+        """:meth:`_write` of some columns only, in one compiled pass."""
+        return write_columns(
+            padded,
+            len(self._footprint) // 2,
+            columns.astype(np.int64, copy=False),
+            values,
+            self.grid.shape[1],
+            np.array([self._rows[0], self._cols[0]], np.int64),
+            self._stride,
+            np.array(self.lattice.shape, np.int64),
+            self._padded_steps.astype(np.int64, copy=False),
+            hits,
+        )
 
     def _in_disk(self, padded: np.ndarray) -> np.ndarray:
         """Per cell: whether any True column of a padded grid has its centre in the cell's disk."""

@@ -408,8 +408,9 @@ class TestScenes:
         compiled, tensor = (vmap._store for vmap in maps)
         counts = compiled["stats"][: compiled.size, COUNT]
         assert compiled.size > 50 and (counts > maps[0]._max_age).any()  # rescaled rows
+        assert compiled.size == tensor.size
         for name in ("stats", "values"):
-            assert torch.equal(compiled[name], tensor[name]), name
+            assert torch.equal(compiled[name][: compiled.size], tensor[name][: tensor.size]), name
 
     def test_deterministic(self):
         k = intrinsics()
@@ -718,6 +719,23 @@ class TestFrameGrouping:
             assert torch.equal(getattr(fast, name).long(), getattr(reference, name).long()), name
         torch.testing.assert_close(fast.pair_geo, reference.pair_geo)
         torch.testing.assert_close(fast.color_sums, reference.color_sums)
+
+    @pytest.mark.parametrize("with_confidence", [False, True])
+    @pytest.mark.parametrize("one_hot", [False, True])
+    @pytest.mark.parametrize("lowest", [-1, 0])
+    def test_compiled_and_tensor_labels_agree(self, with_confidence, one_hot, lowest):
+        g = torch.Generator().manual_seed(4)
+        cls = torch.randint(lowest, 5, (300,), generator=g)
+        conf = torch.rand(300, generator=g) if with_confidence else None
+        compiled = frame_module._index_labels_compiled(cls, conf, 0.6, one_hot)
+        tensor = frame_module._index_labels_torch(cls, conf, 0.6, one_hot)
+        assert compiled[1:] == tensor[1:] == (lowest, 4)
+        assert torch.equal(compiled[0].cls, tensor[0].cls)
+        if tensor[0].weight is None:
+            assert compiled[0].weight is None and not with_confidence and lowest == 0
+        else:
+            assert torch.equal(compiled[0].weight, tensor[0].weight)
+            assert 0 < (tensor[0].weight > 0).sum() < 300
 
     def test_huge_voxels_sum_their_colours_exactly(self):
         keys = torch.tensor([3] * 9000 + [5] * 10, dtype=torch.int32)
