@@ -212,6 +212,31 @@ def _in_key_order(keys, order, coloured, num_pairs, scratch):
 
 
 @numba.njit(cache=True, nogil=True)
+def _search_ascending(stored, size, queries):
+    """``np.searchsorted(stored[:size], queries)`` for ascending queries, by galloping.
+
+    Each search starts from the previous answer and doubles its step until it
+    passes the query, then bisects: a frame's keys lie close together in the
+    map, so this takes a few steps where a fresh binary search takes ~17.
+    """
+    found = np.empty(len(queries), np.int64)
+    low = 0
+    for q in range(len(queries)):
+        value, step, high = queries[q], 1, low
+        while high < size and stored[high] < value:
+            low, high, step = high + 1, high + step, 2 * step
+        high = min(high, size)
+        while low < high:
+            middle = (low + high) // 2
+            if stored[middle] < value:
+                low = middle + 1
+            else:
+                high = middle
+        found[q] = low
+    return found
+
+
+@numba.njit(cache=True, nogil=True)
 def locate_and_merge(stored, order, keys, size):
     """Rows of sorted unique ``keys`` in a sorted index, merging the new keys into it.
 
@@ -232,7 +257,7 @@ def locate_and_merge(stored, order, keys, size):
     for i in range(1, n):
         if keys[i] <= keys[i - 1]:
             return rows, stored, order, -1
-    at = np.searchsorted(stored, keys)
+    at = _search_ascending(stored, size, keys)
     fresh = 0
     for i in range(n):
         if at[i] < size and stored[at[i]] == keys[i]:
@@ -353,7 +378,13 @@ def column_obstacles(stored, order, columns, nz, first, last, stats, values, cla
     for c in range(len(columns)):
         bounds[2 * c] = columns[c] * nz + first
         bounds[2 * c + 1] = columns[c] * nz + last
-    found = np.searchsorted(stored, bounds)
+    ascending = True
+    for k in range(1, len(bounds)):
+        ascending &= bounds[k - 1] <= bounds[k]
+    if ascending:  # e.g. touched columns
+        found = _search_ascending(stored, len(stored), bounds)
+    else:
+        found = np.searchsorted(stored, bounds)
     for c in range(len(columns)):
         for p in range(found[2 * c], found[2 * c + 1]):
             row = order[p]

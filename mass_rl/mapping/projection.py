@@ -171,7 +171,7 @@ def _rays(height: int, width: int, k: tuple[float, ...], device: str) -> torch.T
     )
     pixels = torch.stack([u.reshape(-1), v.reshape(-1), torch.ones(height * width)], 0)
     rays = torch.linalg.solve(torch.tensor(k, dtype=torch.float64).view(3, 3), pixels)
-    return rays.to(torch.float32).to(device)
+    return rays.to(torch.float32).to(device).contiguous()  # rows contiguous: the kernels vectorise
 
 
 def pixel_rays(intrinsics: TensorLike, height: int, width: int) -> torch.Tensor:

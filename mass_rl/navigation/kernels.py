@@ -12,7 +12,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-__all__ = ["write_columns"]
+__all__ = ["lattice_graph", "write_columns"]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -65,3 +65,36 @@ def write_columns(padded, half, columns, values, ny, corner, stride, shape, step
                 tested[cell] = True
                 break
     return out
+
+
+@numba.njit(cache=True, nogil=True)
+def lattice_graph(free, blocked_u, blocked_v):
+    """CSR arrays of the 4-connected moves between free cells, each undirected edge once.
+
+    Each row's columns ascend (``n + 1``, the move along v, before ``n + columns``), as
+    in ``scipy.sparse.coo_matrix(...).tocsr()``: Dijkstra then breaks ties the same way.
+
+    Args:
+        free: bool lattice ``(rows, columns)``.
+        blocked_u: bool ``(rows - 1, columns)``: edge ``(a, b)-(a + 1, b)`` failed.
+        blocked_v: bool ``(rows, columns - 1)``: edge ``(a, b)-(a, b + 1)`` failed.
+
+    Returns:
+        ``(indptr, indices)`` of the ``(N, N)`` adjacency (all weights 1).
+    """
+    rows, columns = free.shape
+    indptr = np.zeros(rows * columns + 1, np.int32)
+    indices = np.empty(2 * rows * columns, np.int32)
+    e = 0
+    for a in range(rows):
+        for b in range(columns):
+            node = a * columns + b
+            if free[a, b]:
+                if b + 1 < columns and free[a, b + 1] and not blocked_v[a, b]:
+                    indices[e] = node + 1
+                    e += 1
+                if a + 1 < rows and free[a + 1, b] and not blocked_u[a, b]:
+                    indices[e] = node + columns
+                    e += 1
+            indptr[node + 1] = e
+    return indptr, indices[:e]

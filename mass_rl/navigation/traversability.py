@@ -36,7 +36,7 @@ from scipy.sparse import coo_matrix, csr_matrix
 
 from envs.scenes.layout import AGENT_RADIUS, GRID_STEP
 from mass_rl.mapping import VoxelGrid
-from mass_rl.navigation.kernels import write_columns
+from mass_rl.navigation.kernels import lattice_graph, write_columns
 from mass_rl.navigation.lattice import Cell, Lattice
 
 __all__ = ["Traversability"]
@@ -390,6 +390,12 @@ class Traversability:
         self.version += 1
 
     def _build_graph(self) -> csr_matrix:
+        indptr, indices = lattice_graph(self._free, self._blocked_u, self._blocked_v)
+        n = self.lattice.num_nodes
+        return csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n, n))
+
+    def _build_graph_numpy(self) -> csr_matrix:
+        """:meth:`_build_graph` in numpy: the reference the tests compare it with."""
         free, nodes = self._free, np.arange(self.lattice.num_nodes).reshape(self.lattice.shape)
         along_u = free[:-1] & free[1:] & ~self._blocked_u
         along_v = free[:, :-1] & free[:, 1:] & ~self._blocked_v

@@ -58,3 +58,12 @@ def test_half_arithmetic_matches_torch():
     reference[rows] = (reference[rows].float() * scale[:, None]).half()
     assert torch.equal(ours.view(torch.int16), reference.view(torch.int16))
     assert not torch.equal(ours, values)
+
+
+def test_galloping_search_equals_searchsorted():
+    rng = np.random.default_rng(1)
+    stored = np.unique(rng.integers(0, 10_000, 3000)).astype(np.int32)
+    for size in (0, 1, len(stored) // 2, len(stored)):
+        queries = np.sort(rng.integers(-5, 10_005, 400)).astype(np.int32)  # with repeats
+        found = kernels._search_ascending(stored, size, queries)
+        assert np.array_equal(found, np.searchsorted(stored[:size], queries))

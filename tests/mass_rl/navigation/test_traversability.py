@@ -274,3 +274,15 @@ class TestValidation:
     def test_the_free_mask_is_read_only(self):
         with pytest.raises(ValueError):
             Traversability().free[0, 0] = False
+
+
+def test_compiled_graph_equals_scipy_construction():
+    trav, rng = Traversability(), np.random.default_rng(0)
+    for _ in range(10):
+        trav._free = rng.random(trav.lattice.shape) < 0.8
+        trav._blocked_u = rng.random(trav._blocked_u.shape) < 0.05
+        trav._blocked_v = rng.random(trav._blocked_v.shape) < 0.05
+        compiled, reference = trav._build_graph(), trav._build_graph_numpy()
+        assert compiled.nnz > 4000
+        for name in ("indptr", "indices", "data"):
+            assert np.array_equal(getattr(compiled, name), getattr(reference, name)), name
