@@ -1,13 +1,18 @@
 """Compiled CPU kernels (numba) of the per-frame map update.
 
-A frame's update is a few dozen array passes over its ~50k pixels and few
-thousand voxels. In numpy and torch each pass is a separate call with its
-own temporary, and the calls' fixed costs add up to milliseconds per frame:
-more than a quarter of a simulator step. No library groups pixels by voxel,
-or merges keys into a sorted index, in one pass, so these loops are written
-by hand and compiled with numba (``cache=True``: compiled once per machine).
-Each kernel has a torch twin (the reference, and the path on other devices)
-that the tests compare it with.
+A frame's update is a few dozen array passes over its ~50k pixels and
+thousands of voxels. In numpy and torch each pass is a separate call with
+its own temporary, and their fixed costs added up to more than half of a
+simulator step (``benchmarks/agent_overhead.py``). No library groups pixels
+by voxel, merges keys into a sorted index or applies Eq. 1 to scattered
+float16 rows in one pass, so these loops are written by hand and compiled
+with numba (``cache=True``: compiled once per machine; a process's first
+frame loads them, about 0.15 s).
+
+Each kernel has a tensor twin (the path on other devices) that the tests
+compare it with, to the bit where the twin's float32 steps are the same:
+the kernels never fuse a multiply and an add, and round to float16 as
+torch does.
 """
 
 from __future__ import annotations
@@ -17,13 +22,132 @@ import threading
 import numba
 import numpy as np
 
-__all__ = ["group_frame", "locate_and_merge"]
+__all__ = [
+    "add_to_halves",
+    "column_obstacles",
+    "fuse_stats",
+    "group_frame",
+    "half_bits",
+    "index_labels",
+    "key_columns",
+    "locate_and_merge",
+    "pixel_keys",
+    "scale_halves",
+    "world_points",
+]
 
 _EMPTY_SLOT = -1
 # Fibonacci hashing: keys of neighbouring voxels land far apart in the table.
 _GOLDEN = np.uint64(0x9E3779B97F4A7C15)
 
 
+# -- per pixel: voxel keys and class labels --------------------------------------------------------
+@numba.njit(cache=True, nogil=True, inline="always")
+def _usable(depth, max_range, finite_range):
+    """0 means no hit; NaN fails both comparisons; inf fails ``<=`` a finite range.
+
+    Bitwise ``&``, not ``and``: no branches, so the pixel loops vectorise.
+    """
+    return (depth > 0) & (depth <= max_range) & (finite_range | (np.abs(depth) < np.inf))
+
+
+@numba.njit(cache=True, nogil=True, inline="always")
+def _world(rays, i, depth, rotation_row, position):
+    """One world coordinate of pixel ``i``: ``(R_row . ray) * depth + t``, each step in float32."""
+    x = rotation_row[0] * rays[0, i]
+    x = x + rotation_row[1] * rays[1, i]
+    x = x + rotation_row[2] * rays[2, i]
+    return x * depth + position
+
+
+@numba.njit(cache=True, nogil=True)
+def world_points(depth, rays, rotation, translation, max_range):
+    """Every pixel as a world point, and whether its depth is usable (as the torch twin).
+
+    Args:
+        depth: float32 ``(H * W,)`` planar depth.
+        rays: float32 ``(3, H * W)`` camera-frame rays at z = 1.
+        rotation: float32 ``(3, 3)`` camera-to-world rotation.
+        translation: float32 ``(3,)`` camera position.
+        max_range: float32 farthest usable depth.
+
+    Returns:
+        ``(points, valid)``: float32 ``(3, H * W)`` (the camera position where the
+        depth is not usable) and bool ``(H * W,)``.
+    """
+    points = np.empty((3, len(depth)), np.float32)
+    valid = np.empty(len(depth), np.bool_)
+    finite_range = np.isfinite(max_range)
+    for i in range(len(depth)):
+        valid[i] = _usable(depth[i], max_range, finite_range)
+        d = depth[i] if valid[i] else np.float32(0.0)
+        for axis in range(3):
+            points[axis, i] = _world(rays, i, d, rotation[axis], translation[axis])
+    return points, valid
+
+
+@numba.njit(cache=True, nogil=True)
+def pixel_keys(depth, rays, rotation, translation, max_range, transform, shape, sentinel, keys):
+    """Each pixel's voxel key, ``sentinel`` for unusable depth or a point off the grid.
+
+    The points are :func:`world_points`'; a point's cell is ``floor(p * scale + offset)``
+    in float32, as ``VoxelGrid.cell_coordinates``.
+
+    Args:
+        depth, rays, rotation, translation, max_range: as :func:`world_points`.
+        transform: float32 ``(scale, offset_x, offset_y, offset_z)``.
+        shape: int64 ``(nx, ny, nz)`` of the grid.
+        sentinel: the key of dropped pixels.
+        keys: ``(H * W,)`` integer output.
+    """
+    finite_range = np.isfinite(max_range)
+    scale, nx, ny, nz = transform[0], shape[0], shape[1], shape[2]
+    rx, ry, rz = rotation[0], rotation[1], rotation[2]
+    tx, ty, tz = translation[0], translation[1], translation[2]
+    ox, oy, oz = transform[1], transform[2], transform[3]
+    for i in range(len(depth)):
+        d = depth[i]
+        cx = np.floor(_world(rays, i, d, rx, tx) * scale + ox)
+        cy = np.floor(_world(rays, i, d, ry, ty) * scale + oy)
+        cz = np.floor(_world(rays, i, d, rz, tz) * scale + oz)
+        inside = (cx >= 0) & (cx < nx) & (cy >= 0) & (cy < ny) & (cz >= 0) & (cz < nz)
+        key = (np.int64(cx) * ny + np.int64(cy)) * nz + np.int64(cz) if inside else sentinel
+        keys[i] = key if _usable(d, max_range, finite_range) else sentinel
+
+
+@numba.njit(cache=True, nogil=True)
+def index_labels(class_index, confidence, threshold, one_hot):
+    """Per-pixel class and mass from class indices (-1: no detection) and confidences.
+
+    Args:
+        class_index: integer ``(N,)`` classes.
+        confidence: float32 ``(N,)`` probabilities of those classes, or ``(0,)`` for 1.
+        threshold: float32; a class enters where its confidence is ``>= threshold``.
+        one_hot: mass 1 instead of the confidence where it passes.
+
+    Returns:
+        ``(cls, weight, low, high)``: int64 classes (-1 made 0), float32 mass (0 for
+        -1 and below the threshold), and the smallest and largest class index given
+        (0, 0 for no pixels).
+    """
+    n = len(class_index)
+    cls = np.empty(n, np.int64)
+    weight = np.empty(n, np.float32)
+    low = high = class_index[0] if n else 0
+    for i in range(n):
+        c = class_index[i]
+        low, high = min(low, c), max(high, c)
+        cls[i] = max(c, 0)
+        passed = c >= 0
+        if len(confidence):
+            passed &= confidence[i] >= threshold
+            weight[i] = (np.float32(1.0) if one_hot else confidence[i]) if passed else 0.0
+        else:
+            weight[i] = 1.0 if passed else 0.0
+    return cls, weight, np.int64(low), np.int64(high)
+
+
+# -- a frame's pixels grouped by voxel and by (voxel, class) ---------------------------------------
 @numba.njit(cache=True, nogil=True)
 def _table_bits(keys: np.ndarray, sentinel: int) -> int:
     """Bits of a hash table with room for twice the frame's runs of equal keys."""
@@ -211,6 +335,7 @@ def _in_key_order(keys, order, coloured, num_pairs, scratch):
     return out_keys, pixel_counts, color_sums, pair_voxel, out_cls, geo
 
 
+# -- the sorted key index of the map's rows --------------------------------------------------------
 @numba.njit(cache=True, nogil=True)
 def _search_ascending(stored, size, queries):
     """``np.searchsorted(stored[:size], queries)`` for ascending queries, by galloping.
@@ -285,121 +410,7 @@ def locate_and_merge(stored, order, keys, size):
     return rows, new_stored, new_order, fresh
 
 
-# float16 bit pattern -> float32 value, exact (numba has no float16 on the CPU).
-HALF_TO_FLOAT = np.arange(2**16, dtype=np.uint16).view(np.float16).astype(np.float32)
-
-
-@numba.njit(cache=True, nogil=True)
-def half_bits(f):
-    """The float16 bit pattern nearest the float32 of bit pattern ``f`` (ties to even).
-
-    The same result as numpy's and torch's casts: numpy's ``npy_floatbits_to_halfbits``
-    (numpy/_core/src/npymath/halffloat.cpp) without its floating-point status flags.
-    """
-    sign = np.uint16((f & 0x80000000) >> 16)
-    exponent = f & 0x7F800000
-    if exponent >= 0x47800000:  # inf, NaN or overflow
-        significand = f & 0x007FFFFF
-        if exponent == 0x7F800000 and significand != 0:  # NaN: keep it one
-            return np.uint16(sign + max(0x7C00 + (significand >> 13), 0x7C01))
-        return np.uint16(sign + 0x7C00)
-    if exponent <= 0x38000000:  # subnormal or zero
-        if exponent < 0x33000000:
-            return sign
-        shifted = (0x00800000 + (f & 0x007FFFFF)) >> (113 - (exponent >> 23))
-        # The shift may drop up to 11 bits: the tie test looks at them in f.
-        if (shifted & 0x00003FFF) != 0x00001000 or (f & 0x000007FF):
-            shifted += 0x00001000
-        return np.uint16(sign + (shifted >> 13))
-    significand = f & 0x007FFFFF
-    if (significand & 0x00003FFF) != 0x00001000:  # not a tie to an even half: round up
-        significand += 0x00001000
-    # A carry out of the significand bumps the exponent (to inf at worst): as it should.
-    return np.uint16(sign + ((exponent - 0x38000000) >> 13) + (significand >> 13))
-
-
-@numba.njit(cache=True, nogil=True)
-def _store_halves(values, at, floats):
-    """``values[at[i]] = float16(floats[i])`` on float16 bit patterns (``floats`` is reused)."""
-    bits = floats.view(np.uint32)
-    for i in range(len(at)):
-        values[at[i]] = half_bits(bits[i])
-
-
-@numba.njit(cache=True, nogil=True)
-def add_to_halves(values, at, added):
-    """``values[at] += added`` on flat float16 bit patterns, in float32 as torch's twin."""
-    sums = np.empty(len(at), np.float32)
-    for i in range(len(at)):
-        sums[i] = HALF_TO_FLOAT[values[at[i]]] + added[i]
-    _store_halves(values, at, sums)
-
-
-@numba.njit(cache=True, nogil=True)
-def scale_halves(values, rows, scale):
-    """``values[rows] *= scale[:, None]`` on ``(N, C)`` float16 bit patterns, in float32."""
-    products = np.empty(values.shape[1], np.float32)
-    bits = products.view(np.uint32)
-    for r in range(len(rows)):
-        row = values[rows[r]]
-        for c in range(len(row)):
-            products[c] = HALF_TO_FLOAT[row[c]] * scale[r]
-        for c in range(len(row)):
-            if row[c] & 0x7FFF:  # most classes are 0 (or -0), which stay as they are
-                row[c] = half_bits(bits[c])
-
-
-@numba.njit(cache=True, nogil=True)
-def column_obstacles(stored, order, columns, nz, first, last, stats, values, classes, limits):
-    """Per column: whether a voxel of layers ``[first, last)`` in it is an obstacle.
-
-    A voxel is one when its occupancy exceeds ``limits[0]`` and no class of
-    ``classes`` has a probability above ``limits[1]`` (values are read as
-    ``values[row, c] * eps ** age``, as :meth:`SemanticVoxelMap.obstacles` does).
-
-    Args:
-        stored: the map's sorted voxel keys; a column's voxels have keys
-            ``[col * nz, (col + 1) * nz)``.
-        order: int64 row of each stored key.
-        columns: int64 flat column indices.
-        nz: voxel layers per column.
-        first: the band's first layer.
-        last: the layer after its last one.
-        stats: float32 ``(rows, 6)`` stats buffer (occupancy at 3, age at 5).
-        values: ``(rows, C)`` class values as their float16 bit patterns (uint16).
-        classes: int64 classes that are no obstacle (may be empty).
-        limits: float32 ``(min_occupancy, ignore_above, eps ** 0, eps ** 1, ...)``.
-
-    Returns:
-        bool ``(len(columns),)``.
-    """
-    out = np.zeros(len(columns), np.bool_)
-    bounds = np.empty(2 * len(columns), stored.dtype)
-    for c in range(len(columns)):
-        bounds[2 * c] = columns[c] * nz + first
-        bounds[2 * c + 1] = columns[c] * nz + last
-    ascending = True
-    for k in range(1, len(bounds)):
-        ascending &= bounds[k - 1] <= bounds[k]
-    if ascending:  # e.g. touched columns
-        found = _search_ascending(stored, len(stored), bounds)
-    else:
-        found = np.searchsorted(stored, bounds)
-    for c in range(len(columns)):
-        for p in range(found[2 * c], found[2 * c + 1]):
-            row = order[p]
-            if not stats[row, 3] > limits[0]:
-                continue
-            top = np.float32(-np.inf)
-            for k in classes:
-                top = max(top, HALF_TO_FLOAT[values[row, k]])
-            if len(classes) and top * limits[2 + int(stats[row, 5])] > limits[1]:
-                continue
-            out[c] = True
-            break
-    return out
-
-
+# -- Eq. 1 on the observed rows; float16 class values as bit patterns ------------------------------
 @numba.njit(cache=True, nogil=True)
 def fuse_stats(
     stats,
@@ -470,111 +481,71 @@ def fuse_stats(
     return at, added, due, due_scale
 
 
-@numba.njit(cache=True, nogil=True, inline="always")
-def _usable(depth, max_range, finite_range):
-    """0 means no hit; NaN fails both comparisons; inf fails ``<=`` a finite range.
-
-    Bitwise ``&``, not ``and``: no branches, so the pixel loops vectorise.
-    """
-    return (depth > 0) & (depth <= max_range) & (finite_range | (np.abs(depth) < np.inf))
-
-
-@numba.njit(cache=True, nogil=True, inline="always")
-def _world(rays, i, depth, rotation_row, position):
-    """One world coordinate of pixel ``i``: ``(R_row . ray) * depth + t``, each step in float32."""
-    x = rotation_row[0] * rays[0, i]
-    x = x + rotation_row[1] * rays[1, i]
-    x = x + rotation_row[2] * rays[2, i]
-    return x * depth + position
+# float16 bit pattern -> float32 value, exact (numba has no float16 on the CPU).
+HALF_TO_FLOAT = np.arange(2**16, dtype=np.uint16).view(np.float16).astype(np.float32)
 
 
 @numba.njit(cache=True, nogil=True)
-def world_points(depth, rays, rotation, translation, max_range):
-    """Every pixel as a world point, and whether its depth is usable (as the torch twin).
+def half_bits(f):
+    """The float16 bit pattern nearest the float32 of bit pattern ``f`` (ties to even).
 
-    Args:
-        depth: float32 ``(H * W,)`` planar depth.
-        rays: float32 ``(3, H * W)`` camera-frame rays at z = 1.
-        rotation: float32 ``(3, 3)`` camera-to-world rotation.
-        translation: float32 ``(3,)`` camera position.
-        max_range: float32 farthest usable depth.
-
-    Returns:
-        ``(points, valid)``: float32 ``(3, H * W)`` (the camera position where the
-        depth is not usable) and bool ``(H * W,)``.
+    The same result as numpy's and torch's casts: numpy's ``npy_floatbits_to_halfbits``
+    (numpy/_core/src/npymath/halffloat.cpp) without its floating-point status flags.
     """
-    points = np.empty((3, len(depth)), np.float32)
-    valid = np.empty(len(depth), np.bool_)
-    finite_range = np.isfinite(max_range)
-    for i in range(len(depth)):
-        valid[i] = _usable(depth[i], max_range, finite_range)
-        d = depth[i] if valid[i] else np.float32(0.0)
-        for axis in range(3):
-            points[axis, i] = _world(rays, i, d, rotation[axis], translation[axis])
-    return points, valid
+    sign = np.uint16((f & 0x80000000) >> 16)
+    exponent = f & 0x7F800000
+    if exponent >= 0x47800000:  # inf, NaN or overflow
+        significand = f & 0x007FFFFF
+        if exponent == 0x7F800000 and significand != 0:  # NaN: keep it one
+            return np.uint16(sign + max(0x7C00 + (significand >> 13), 0x7C01))
+        return np.uint16(sign + 0x7C00)
+    if exponent <= 0x38000000:  # subnormal or zero
+        if exponent < 0x33000000:
+            return sign
+        shifted = (0x00800000 + (f & 0x007FFFFF)) >> (113 - (exponent >> 23))
+        # The shift may drop up to 11 bits: the tie test looks at them in f.
+        if (shifted & 0x00003FFF) != 0x00001000 or (f & 0x000007FF):
+            shifted += 0x00001000
+        return np.uint16(sign + (shifted >> 13))
+    significand = f & 0x007FFFFF
+    if (significand & 0x00003FFF) != 0x00001000:  # not a tie to an even half: round up
+        significand += 0x00001000
+    # A carry out of the significand bumps the exponent (to inf at worst): as it should.
+    return np.uint16(sign + ((exponent - 0x38000000) >> 13) + (significand >> 13))
 
 
 @numba.njit(cache=True, nogil=True)
-def pixel_keys(depth, rays, rotation, translation, max_range, transform, shape, sentinel, keys):
-    """Each pixel's voxel key, ``sentinel`` for unusable depth or a point off the grid.
-
-    The points are :func:`world_points`'; a point's cell is ``floor(p * scale + offset)``
-    in float32, as ``VoxelGrid.cell_coordinates``.
-
-    Args:
-        depth, rays, rotation, translation, max_range: as :func:`world_points`.
-        transform: float32 ``(scale, offset_x, offset_y, offset_z)``.
-        shape: int64 ``(nx, ny, nz)`` of the grid.
-        sentinel: the key of dropped pixels.
-        keys: ``(H * W,)`` integer output.
-    """
-    finite_range = np.isfinite(max_range)
-    scale, nx, ny, nz = transform[0], shape[0], shape[1], shape[2]
-    rx, ry, rz = rotation[0], rotation[1], rotation[2]
-    tx, ty, tz = translation[0], translation[1], translation[2]
-    ox, oy, oz = transform[1], transform[2], transform[3]
-    for i in range(len(depth)):
-        d = depth[i]
-        cx = np.floor(_world(rays, i, d, rx, tx) * scale + ox)
-        cy = np.floor(_world(rays, i, d, ry, ty) * scale + oy)
-        cz = np.floor(_world(rays, i, d, rz, tz) * scale + oz)
-        inside = (cx >= 0) & (cx < nx) & (cy >= 0) & (cy < ny) & (cz >= 0) & (cz < nz)
-        key = (np.int64(cx) * ny + np.int64(cy)) * nz + np.int64(cz) if inside else sentinel
-        keys[i] = key if _usable(d, max_range, finite_range) else sentinel
+def _store_halves(values, at, floats):
+    """``values[at[i]] = float16(floats[i])`` on float16 bit patterns (``floats`` is reused)."""
+    bits = floats.view(np.uint32)
+    for i in range(len(at)):
+        values[at[i]] = half_bits(bits[i])
 
 
 @numba.njit(cache=True, nogil=True)
-def index_labels(class_index, confidence, threshold, one_hot):
-    """Per-pixel class and mass from class indices (-1: no detection) and confidences.
-
-    Args:
-        class_index: integer ``(N,)`` classes.
-        confidence: float32 ``(N,)`` probabilities of those classes, or ``(0,)`` for 1.
-        threshold: float32; a class enters where its confidence is ``>= threshold``.
-        one_hot: mass 1 instead of the confidence where it passes.
-
-    Returns:
-        ``(cls, weight, low, high)``: int64 classes (-1 made 0), float32 mass (0 for
-        -1 and below the threshold), and the smallest and largest class index given
-        (0, 0 for no pixels).
-    """
-    n = len(class_index)
-    cls = np.empty(n, np.int64)
-    weight = np.empty(n, np.float32)
-    low = high = class_index[0] if n else 0
-    for i in range(n):
-        c = class_index[i]
-        low, high = min(low, c), max(high, c)
-        cls[i] = max(c, 0)
-        passed = c >= 0
-        if len(confidence):
-            passed &= confidence[i] >= threshold
-            weight[i] = (np.float32(1.0) if one_hot else confidence[i]) if passed else 0.0
-        else:
-            weight[i] = 1.0 if passed else 0.0
-    return cls, weight, np.int64(low), np.int64(high)
+def add_to_halves(values, at, added):
+    """``values[at] += added`` on flat float16 bit patterns, in float32 as torch's twin."""
+    sums = np.empty(len(at), np.float32)
+    for i in range(len(at)):
+        sums[i] = HALF_TO_FLOAT[values[at[i]]] + added[i]
+    _store_halves(values, at, sums)
 
 
+@numba.njit(cache=True, nogil=True)
+def scale_halves(values, rows, scale):
+    """``values[rows] *= scale[:, None]`` on ``(N, C)`` float16 bit patterns, in float32."""
+    products = np.empty(values.shape[1], np.float32)
+    bits = products.view(np.uint32)
+    for r in range(len(rows)):
+        row = values[rows[r]]
+        for c in range(len(row)):
+            products[c] = HALF_TO_FLOAT[row[c]] * scale[r]
+        for c in range(len(row)):
+            if row[c] & 0x7FFF:  # most classes are 0 (or -0), which stay as they are
+                row[c] = half_bits(bits[c])
+
+
+# -- per-column queries ----------------------------------------------------------------------------
 @numba.njit(cache=True, nogil=True)
 def key_columns(keys, nz):
     """The columns ``key // nz`` of ascending keys, each once (ascending)."""
@@ -586,3 +557,54 @@ def key_columns(keys, nz):
             columns[n] = column
             n += 1
     return columns[:n]
+
+
+@numba.njit(cache=True, nogil=True)
+def column_obstacles(stored, order, columns, nz, first, last, stats, values, classes, limits):
+    """Per column: whether a voxel of layers ``[first, last)`` in it is an obstacle.
+
+    A voxel is one when its occupancy exceeds ``limits[0]`` and no class of
+    ``classes`` has a probability above ``limits[1]`` (values are read as
+    ``values[row, c] * eps ** age``, as :meth:`SemanticVoxelMap.obstacles` does).
+
+    Args:
+        stored: the map's sorted voxel keys; a column's voxels have keys
+            ``[col * nz, (col + 1) * nz)``.
+        order: int64 row of each stored key.
+        columns: int64 flat column indices.
+        nz: voxel layers per column.
+        first: the band's first layer.
+        last: the layer after its last one.
+        stats: float32 ``(rows, 6)`` stats buffer (occupancy at 3, age at 5).
+        values: ``(rows, C)`` class values as their float16 bit patterns (uint16).
+        classes: int64 classes that are no obstacle (may be empty).
+        limits: float32 ``(min_occupancy, ignore_above, eps ** 0, eps ** 1, ...)``.
+
+    Returns:
+        bool ``(len(columns),)``.
+    """
+    out = np.zeros(len(columns), np.bool_)
+    bounds = np.empty(2 * len(columns), stored.dtype)
+    for c in range(len(columns)):
+        bounds[2 * c] = columns[c] * nz + first
+        bounds[2 * c + 1] = columns[c] * nz + last
+    ascending = True
+    for k in range(1, len(bounds)):
+        ascending &= bounds[k - 1] <= bounds[k]
+    if ascending:  # e.g. touched columns
+        found = _search_ascending(stored, len(stored), bounds)
+    else:
+        found = np.searchsorted(stored, bounds)
+    for c in range(len(columns)):
+        for p in range(found[2 * c], found[2 * c + 1]):
+            row = order[p]
+            if not stats[row, 3] > limits[0]:
+                continue
+            top = np.float32(-np.inf)
+            for k in classes:
+                top = max(top, HALF_TO_FLOAT[values[row, k]])
+            if len(classes) and top * limits[2 + int(stats[row, 5])] > limits[1]:
+                continue
+            out[c] = True
+            break
+    return out

@@ -251,11 +251,11 @@ def _world_points(
     """:func:`world_points` on inputs already checked: compiled on the CPU."""
     if depth.device.type != "cpu":
         return _world_points_torch(depth, k, pose, max_range)
-    points, valid = kernels.world_points(*camera_inputs(depth, k, pose, max_range))
+    points, valid = kernels.world_points(*_camera_inputs(depth, k, pose, max_range))
     return torch.from_numpy(points), torch.from_numpy(valid)
 
 
-def camera_inputs(
+def _camera_inputs(
     depth: torch.Tensor, k: torch.Tensor, pose: torch.Tensor, max_range: float
 ) -> tuple[np.ndarray, ...]:
     """The compiled kernels' arguments for a frame: depth, rays, rotation, position, range."""

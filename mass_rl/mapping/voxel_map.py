@@ -27,6 +27,10 @@ When ``eps ** age`` would fall below 2^-14 (2^-60 for float32 storage) the
 row is rescaled (``q <- m``, ``age <- 0``), so ``q`` stays below 2^14, inside
 float16's range, where it keeps its relative precision (about 5e-4).
 
+On the CPU the update runs in the compiled kernels of
+:mod:`mass_rl.mapping.kernels` (each a loop over pixels or voxels); the
+tensor operations here are their twins and the path on other devices.
+
 Free-space carving (``carve_free_space=True``; off by default, as in the
 paper): each stored voxel not observed in this frame whose whole cube lies
 on rays before their hit (:func:`~mass_rl.mapping.carving.in_front_of_surface`:
@@ -59,8 +63,8 @@ from mass_rl.mapping.kernels import (
     scale_halves,
 )
 from mass_rl.mapping.projection import (
+    _camera_inputs,
     _world_points,
-    camera_inputs,
     check_depth,
     check_intrinsics,
     check_pose,
@@ -211,6 +215,11 @@ class SemanticVoxelMap:
         powers = self.epsilon ** torch.arange(self._max_age + 1, dtype=torch.float64)
         self._scales = powers.to(torch.float32).to(self.device)
         self._sentinel = self.grid.num_cells  # key of dropped pixels: above every real key
+        # The compiled kernels' constants.
+        scale, offset = self.grid.cell_transform()
+        self._cell_transform = np.array([scale, *offset], np.float32)
+        self._grid_shape = np.array(self.grid.shape, np.int64)
+        self._coefficients = np.array([self.epsilon, 1.0 - self.epsilon], np.float32)
         self._ravel, self._last = _float_ravel(self.grid, self.device)
         self._store = SparseRows(
             {"values": (num_classes, dtype), "stats": (6, torch.float32)},
@@ -468,16 +477,15 @@ class SemanticVoxelMap:
         self, depth: torch.Tensor, intrinsics: torch.Tensor, pose: torch.Tensor
     ) -> torch.Tensor:
         """:meth:`_pixel_keys` in one compiled pass: the same keys, with no temporaries."""
-        scale, offset = self.grid.cell_transform()
-        keys = np.empty(depth.numel(), torch.empty(0, dtype=self.grid.key_dtype).numpy().dtype)
+        keys = torch.empty(depth.numel(), dtype=self.grid.key_dtype)
         pixel_keys(
-            *camera_inputs(depth, intrinsics, pose, self.max_range),
-            np.array([scale, *offset], np.float32),
-            np.array(self.grid.shape, np.int64),
+            *_camera_inputs(depth, intrinsics, pose, self.max_range),
+            self._cell_transform,
+            self._grid_shape,
             self._sentinel,
-            keys,
+            keys.numpy(),
         )
-        return torch.from_numpy(keys)
+        return keys
 
     def _fuse(
         self, rows: torch.Tensor, frame: FrameVoxels, colors: tuple[torch.Tensor, float] | None
@@ -516,7 +524,7 @@ class SemanticVoxelMap:
             frame.pair_voxel.numpy(),
             frame.pair_cls.numpy(),
             frame.pair_geo.numpy(),
-            np.array([self.epsilon, 1.0 - self.epsilon], np.float32),
+            self._coefficients,
             self._scales.numpy(),
             self.num_classes,
         )
