@@ -8,8 +8,8 @@ search: ${search}
 # unshuffle's 500 goes to rearranging.
 explore_steps: [240, 250]
 # Both maps fuse every pixel_stride-th pixel of each image row and column (1: all).
-# 2 halves the map update's time but costs success (docs/agent.md: 0.74 -> 0.64 with
-# GT segmentation and oracle search, 100 val episodes).
+# 2 halved the map update's time (before its compiled kernels) but costs success
+# (docs/agent.md: 0.74 -> 0.64 with GT segmentation and oracle search, 100 val episodes).
 pixel_stride: 1
 # Pickups (and drops) tried per object, each from another viewpoint.
 max_attempts: 2

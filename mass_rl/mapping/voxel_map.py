@@ -137,8 +137,8 @@ class SemanticVoxelMap:
         pixel_stride: fuse every ``pixel_stride``-th pixel of each row and
             column (1: all). At 224 x 224 and 90 degrees a pixel 2 m away is
             1.8 cm wide, so a stride of 2 still puts several pixels in each
-            5 cm voxel there, with a quarter of the pixels (the update then
-            takes about half the time; docs/agent.md has what it costs).
+            5 cm voxel there, with a quarter of the pixels (the update took
+            about half the time before the compiled kernels; docs/agent.md has what it costs).
         carve_free_space: decay the voxels that rays pass through before their hit.
         carve_margin: how far in front of the surface (planar depth, metres)
             every corner of a voxel must lie for it to be carved; default 0.4
