@@ -12,6 +12,8 @@ steps: 24000
 batch_size: 8
 crop: 128
 object_crop_share: 0.7
+# Mirror each training crop left-right with probability 1/2 (inputs and labels).
+flip: false
 checkpoint_every: 500
 lr: 3.0e-3
 weight_decay: 1.0e-4

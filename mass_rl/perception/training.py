@@ -76,7 +76,11 @@ def train_segmentation(
     if done < steps:
         data = GroundTruthImages(out / "images" / "train")
         sampler = CropSampler(
-            data, crop=int(cfg["crop"]), object_share=float(cfg["object_crop_share"]), seed=seed
+            data,
+            crop=int(cfg["crop"]),
+            object_share=float(cfg["object_crop_share"]),
+            flip=bool(cfg.get("flip", False)),
+            seed=seed,
         )
         weights = _class_weights(data, cfg.get("class_weighting", "none"), net.num_classes)
         _train_steps(
@@ -154,6 +158,8 @@ class CropSampler:
         data: the collected images (all are loaded into memory: 6 bytes a pixel).
         crop: keyword-only; crop edge in pixels (even; cut to the image size).
         object_share: keyword-only; the share of crops centred near a pickupable pixel.
+        flip: keyword-only; mirror each crop left-right with probability 1/2 (all inputs
+            and the labels: depth and pixel heights are those of the mirrored scene).
         seed: keyword-only; batch ``step`` is drawn from the seed ``(seed, step)``.
 
     Examples:
@@ -164,7 +170,15 @@ class CropSampler:
 
     ANCHORS = 32  # pickupable pixels remembered per image, to centre crops on
 
-    def __init__(self, data: GroundTruthImages, *, crop: int, object_share: float, seed: int):
+    def __init__(
+        self,
+        data: GroundTruthImages,
+        *,
+        crop: int,
+        object_share: float,
+        seed: int,
+        flip: bool = False,
+    ):
         if not 0.0 <= object_share <= 1.0:
             raise ValueError(f"object_crop_share must be in [0, 1], got {object_share!r}")
         shards = [data.shard(k) for k in range(len(data.paths))]
@@ -176,7 +190,7 @@ class CropSampler:
         self.crop = min(int(crop), h, w) // 2 * 2
         if self.crop <= 0:
             raise ValueError(f"crop must be at least 2 pixels, got {crop!r}")
-        self.object_share, self.seed = object_share, int(seed)
+        self.object_share, self.seed, self.flip = object_share, int(seed), bool(flip)
         pickupable = np.zeros(256, bool)
         pickupable[[CLASS_INDEX[t] for t in PICKUPABLE_TYPES]] = True
         rng = np.random.default_rng(self.seed)  # batches use (seed, step)
@@ -200,6 +214,10 @@ class CropSampler:
             )
             for key, a in self.arrays.items()
         }
+        if self.flip:  # drawn after the crops: without flips the batches stay as they were
+            mirrored = rng.random(size) < 0.5
+            for stack in crops.values():
+                stack[mirrored] = stack[mirrored][:, :, ::-1]
         inputs = SegmentationNet.prepare(
             *(torch.from_numpy(crops[key]) for key in ("rgb", "depth", "height"))
         )

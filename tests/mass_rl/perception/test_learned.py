@@ -148,6 +148,26 @@ def test_crops_are_even_aligned_deterministic_and_mostly_on_objects(tmp_path):
         training.CropSampler(data, crop=12, object_share=1.5, seed=0)
 
 
+def test_flipped_crops_mirror_inputs_and_labels_together(tmp_path):
+    config = ImageSetConfig(**{**TINY["train_images"], "width": 40, "height": 30})
+    collect_ground_truth_images(tmp_path, config, progress=False)
+    data = GroundTruthImages(tmp_path)
+    kept, flipped = (
+        training.CropSampler(data, crop=12, object_share=0.5, seed=0, flip=flip)
+        for flip in (False, True)
+    )
+    (inputs, label), (f_inputs, f_label) = (
+        kept.batch(step=2, size=16),
+        flipped.batch(step=2, size=16),
+    )
+    mirrored = [bool(torch.equal(f_inputs[i], inputs[i].flip(-1))) for i in range(16)]
+    same = [bool(torch.equal(f_inputs[i], inputs[i])) for i in range(16)]
+    assert all(m or s for m, s in zip(mirrored, same, strict=True))
+    assert 3 <= sum(m and not s for m, s in zip(mirrored, same, strict=True)) <= 13
+    for i in range(16):  # the labels follow their inputs (a blank crop is its own mirror)
+        assert torch.equal(f_label[i], label[i].flip(-1) if mirrored[i] else label[i])
+
+
 def test_class_weights_favour_rare_classes(tmp_path):
 
     config = ImageSetConfig(**TINY["train_images"])
