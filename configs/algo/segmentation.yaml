@@ -13,16 +13,17 @@ batch_size: 8
 crop: 128
 object_crop_share: 0.7
 # Mirror each training crop left-right with probability 1/2 (inputs and labels).
-flip: false
+flip: true
 checkpoint_every: 500
 lr: 3.0e-3
 weight_decay: 1.0e-4
 # none | inverse_sqrt_frequency (rare classes weigh more in the cross-entropy)
 class_weighting: none
 # Weight of a soft Dice loss added to the cross-entropy (0: none); every class present in
-# a batch counts the same in it, however few its pixels (docs/perception.md: with it,
-# miou_pickupable on 500 fresh val images went from 0.323 to 0.422).
-dice_weight: 1.0
+# a batch counts the same in it, however few its pixels (docs/perception.md: with 1.0,
+# miou_pickupable on 500 fresh val images went from 0.323 to 0.422; 2.0 with flips
+# gave 0.498 against 0.476 with 1.0 and no flips).
+dice_weight: 2.0
 # Torch threads: 2 uses both cores of the 2-core machine (1.6x the steps a second of one
 # thread); set 1 when another process computes beside it (two threads then thrash).
 threads: 2
