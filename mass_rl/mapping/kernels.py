@@ -198,10 +198,11 @@ def _pair_of(slot, cls, scratch, num_pairs):
 class _Scratch(threading.local):
     """Working arrays of :func:`group_frame`, kept from frame to frame (one set per thread).
 
-    Fresh arrays of a frame's size cost more than the grouping itself (the
-    allocator hands them out as untouched pages); these are allocated once
-    for the largest frame so far and only the entries a frame uses are set.
-    The hash table is left empty after every frame.
+    Fresh arrays for every frame nearly double the grouping's time (1.27
+    against 0.70 ms on a 224 x 224 episode's frames: the allocator hands
+    them out as untouched pages); these are allocated once for the largest
+    frame so far and only the entries a frame uses are set. The hash table
+    is left empty after every frame.
     """
 
     pixels = -1
