@@ -6,8 +6,8 @@ its own temporary, and their fixed costs added up to more than half of a
 simulator step (``benchmarks/agent_overhead.py``). No library groups pixels
 by voxel, merges keys into a sorted index or applies Eq. 1 to scattered
 float16 rows in one pass, so these loops are written by hand and compiled
-with numba (``cache=True``: compiled once per machine; a process's first
-frame loads them, about 0.15 s).
+with numba (``cache=True``: compiled once per machine, about 5 s; then a
+process's first frame loads them, about 0.15 s).
 
 Each kernel has a tensor twin (the path on other devices) that the tests
 compare it with, to the bit where the twin's float32 steps are the same:
