@@ -94,17 +94,6 @@ def _float_ravel(
     return ravel, last
 
 
-def _keys_or_sentinel(
-    keys: torch.Tensor, valid: torch.Tensor, margin: torch.Tensor, sentinel: int
-) -> torch.Tensor:
-    """``keys`` where ``valid`` and ``margin >= 0``, else ``sentinel`` (float32 in and out)."""
-    if keys.device.type != "cpu":
-        return torch.where(valid & (margin >= 0), keys, float(sentinel))
-    # numpy (zero-copy): torch's CPU comparisons and selects are 3-9x slower on this size.
-    kept = valid.numpy() & (margin.numpy() >= 0)
-    return torch.from_numpy(np.where(kept, keys.numpy(), np.float32(sentinel)))
-
-
 @functools.lru_cache(maxsize=64)
 def _class_selection(classes: tuple[int, ...], num_classes: int) -> slice | torch.Tensor:
     """The columns of ``classes``: a slice when they are a whole range, else an index tensor.
@@ -471,7 +460,8 @@ class SemanticVoxelMap:
         keys = torch.matmul(self._ravel, cell).squeeze(0)
         # c * (last - c) >= 0 on every axis iff 0 <= c <= last: one product for both bounds.
         margin = torch.sub(self._last, cell).mul_(cell).amin(0)
-        return _keys_or_sentinel(keys, valid, margin, self._sentinel).to(grid.key_dtype)
+        keys = torch.where(valid & (margin >= 0), keys, float(self._sentinel))
+        return keys.to(grid.key_dtype)
 
     def _pixel_keys_compiled(
         self, depth: torch.Tensor, intrinsics: torch.Tensor, pose: torch.Tensor
@@ -613,14 +603,15 @@ class SemanticVoxelMap:
         return cell, math.ceil(nx * size / cell - 1e-6), math.ceil(ny * size / cell - 1e-6)
 
     def _band_layers(self, z_range: tuple[float, float]) -> tuple[int, int]:
-        """The voxel layers ``[first, last)`` whose centre z lies in ``[low, high)``."""
+        """The grid's voxel layers ``[first, last)`` whose centre z lies in ``[low, high)``."""
         low, high = (float(v) for v in z_range)
         if not low < high:
             raise ValueError(f"z_range must be (low, high) with low < high, got {z_range!r}")
-        grid, size = self.grid, self.grid.voxel_size
+        grid, size, nz = self.grid, self.grid.voxel_size, self.grid.shape[2]
         first = math.ceil((low - grid.lower[2]) / size - 0.5 - 1e-9)
         last = math.ceil((high - grid.lower[2]) / size - 0.5 - 1e-9)
-        return first, last
+        first = min(max(first, 0), nz)
+        return first, min(max(last, first), nz)
 
     def _checked_columns(self, columns: TensorLike) -> torch.Tensor:
         """``columns`` as int64 flat column indices, each in ``[0, X * Y)``."""
@@ -644,10 +635,7 @@ class SemanticVoxelMap:
         contiguous keys ``[col * Z, (col + 1) * Z)`` (keys sort by x, then y, then z), so
         two binary searches per column find them.
         """
-        nz = self.grid.shape[2]
-        first = min(max(first, 0), nz)
-        last = min(max(last, first), nz)
-        base = columns[:, None] * nz
+        base = columns[:, None] * self.grid.shape[2]
         # Interleaved, the bounds of ascending columns ascend: numpy's search is faster then.
         bounds = torch.cat([base + first, base + last], 1).view(-1).to(self._store.keys.dtype)
         found = searchsorted(self._store.keys, bounds)
@@ -822,8 +810,7 @@ class SemanticVoxelMap:
         ignore_above: float,
     ) -> torch.Tensor:
         """:meth:`obstacles` of ``columns`` on the CPU: one compiled pass over their voxels."""
-        nz = self.grid.shape[2]
-        first, last = (min(max(layer, 0), nz) for layer in self._band_layers(z_range))
+        first, last = self._band_layers(z_range)
         classes = tuple(int(c) for c in ignore_classes)
         if classes:
             _class_selection(classes, self.num_classes)  # validates them
@@ -835,9 +822,9 @@ class SemanticVoxelMap:
             store.keys.numpy(),
             store.order.numpy(),
             columns.numpy(),
-            nz,
+            self.grid.shape[2],
             first,
-            max(first, last),
+            last,
             store["stats"].numpy(),
             self._halves,
             np.array(classes, dtype=np.int64),

@@ -32,7 +32,7 @@ import math
 
 import numpy as np
 import torch
-from scipy.sparse import coo_matrix, csr_matrix
+from scipy.sparse import csr_matrix
 
 from envs.scenes.layout import AGENT_RADIUS, GRID_STEP
 from mass_rl.mapping import VoxelGrid
@@ -100,7 +100,9 @@ class Traversability:
         half = len(self._footprint) // 2
         # The footprint's offsets as flat steps in the padded grid of _in_disk, for _in_disk_at.
         dr, dc = (np.argwhere(self._footprint) - half).T
-        self._padded_steps = dr * (self.grid.shape[1] + 2 * half) + dc
+        self._padded_steps = (dr * (self.grid.shape[1] + 2 * half) + dc).astype(np.int64)
+        # The voxel corner of lattice cell (0, 0), for the compiled column writes.
+        self._corner = np.array([self._rows[0], self._cols[0]], np.int64)
         self.version = 0
         self.reset()
 
@@ -330,10 +332,10 @@ class Traversability:
             columns.astype(np.int64, copy=False),
             values,
             self.grid.shape[1],
-            np.array([self._rows[0], self._cols[0]], np.int64),
+            self._corner,
             self._stride,
             np.array(self.lattice.shape, np.int64),
-            self._padded_steps.astype(np.int64, copy=False),
+            self._padded_steps,
             hits,
         )
 
@@ -393,16 +395,6 @@ class Traversability:
         indptr, indices = lattice_graph(self._free, self._blocked_u, self._blocked_v)
         n = self.lattice.num_nodes
         return csr_matrix((np.ones(len(indices)), indices, indptr), shape=(n, n))
-
-    def _build_graph_numpy(self) -> csr_matrix:
-        """:meth:`_build_graph` in numpy: the reference the tests compare it with."""
-        free, nodes = self._free, np.arange(self.lattice.num_nodes).reshape(self.lattice.shape)
-        along_u = free[:-1] & free[1:] & ~self._blocked_u
-        along_v = free[:, :-1] & free[:, 1:] & ~self._blocked_v
-        tails = np.concatenate([nodes[:-1][along_u], nodes[:, :-1][along_v]])
-        heads = np.concatenate([nodes[1:][along_u], nodes[:, 1:][along_v]])
-        n = self.lattice.num_nodes
-        return coo_matrix((np.ones(len(tails)), (tails, heads)), shape=(n, n)).tocsr()
 
 
 def _disk_footprint(radius: float) -> np.ndarray:

@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 import torch
+from scipy.sparse import coo_matrix, csr_matrix
 from scipy.spatial import cKDTree
 
 from envs.scenes.layout import AGENT_RADIUS
@@ -276,13 +277,25 @@ class TestValidation:
             Traversability().free[0, 0] = False
 
 
+def _scipy_graph(trav: Traversability) -> csr_matrix:
+    """The moves between free cells built with scipy from masks: the compiled graph's reference."""
+    free = trav._free
+    nodes = np.arange(trav.lattice.num_nodes).reshape(trav.lattice.shape)
+    along_u = free[:-1] & free[1:] & ~trav._blocked_u
+    along_v = free[:, :-1] & free[:, 1:] & ~trav._blocked_v
+    tails = np.concatenate([nodes[:-1][along_u], nodes[:, :-1][along_v]])
+    heads = np.concatenate([nodes[1:][along_u], nodes[:, 1:][along_v]])
+    n = trav.lattice.num_nodes
+    return coo_matrix((np.ones(len(tails)), (tails, heads)), shape=(n, n)).tocsr()
+
+
 def test_compiled_graph_equals_scipy_construction():
     trav, rng = Traversability(), np.random.default_rng(0)
     for _ in range(10):
         trav._free = rng.random(trav.lattice.shape) < 0.8
         trav._blocked_u = rng.random(trav._blocked_u.shape) < 0.05
         trav._blocked_v = rng.random(trav._blocked_v.shape) < 0.05
-        compiled, reference = trav._build_graph(), trav._build_graph_numpy()
+        compiled, reference = trav._build_graph(), _scipy_graph(trav)
         assert compiled.nnz > 4000
         for name in ("indptr", "indices", "data"):
             assert np.array_equal(getattr(compiled, name), getattr(reference, name)), name
