@@ -4,8 +4,9 @@ Prints JSON lines ``{"bench": "perception", "name", "value", "unit", ...}``:
 
 - ``infer_ms_per_frame``: :class:`mass_rl.perception.LearnedSegmenter` on one
   224x224 RGB-D frame (``torch.set_num_threads(1)``, inference mode): pixel
-  heights, input preparation, the network, softmax, argmax and the class index
-  and confidence at full resolution, i.e. what the segmentation Transform pays;
+  heights, input preparation, the network, softmax, argmax and the guided
+  upsampling of class index and confidence to full resolution, i.e. what the
+  segmentation Transform pays;
 - ``render_ms_per_frame``: one render of the same frames' poses by the
   simulator (``World.render``: RGB, depth and segmentation, TinyRenderer);
 - ``infer_over_render``: their ratio (goal <= 1).

@@ -50,10 +50,12 @@ def train_segmentation(
         The metrics (``miou_all``, ``miou_pickupable``, per-class IoU, ...).
 
     Raises:
-        ValueError: for a negative ``dice_weight`` (before any image is rendered).
+        ValueError: for a negative ``dice_weight`` or an unknown ``precision`` (before any
+            image is rendered).
     """
     if not float(cfg.get("dice_weight", 0.0)) >= 0:
         raise ValueError(f"dice_weight must be >= 0 (0: no Dice loss), got {cfg['dice_weight']!r}")
+    _autocast_dtype(cfg.get("precision", "float32"))  # refused before any image is rendered
     out.mkdir(parents=True, exist_ok=True)
     seed = int(cfg["seed"])
     train_set = ImageSetConfig(**cfg["train_images"], seed=seed)
@@ -236,6 +238,16 @@ class CropSampler:
         return y - y % 2, x - x % 2
 
 
+PRECISIONS = {"float32": None, "bfloat16": torch.bfloat16}
+
+
+def _autocast_dtype(precision: str) -> torch.dtype | None:
+    """The autocast dtype of the training forward pass; None: plain float32."""
+    if precision not in PRECISIONS:
+        raise ValueError(f"unknown precision {precision!r}; valid: {', '.join(PRECISIONS)}")
+    return PRECISIONS[precision]
+
+
 def _heights(arrays: dict[str, np.ndarray]) -> torch.Tensor:
     """:func:`pixel_heights` of a shard's (or a slice's) images."""
     return pixel_heights(*(torch.from_numpy(arrays[k]) for k in ("depth", "intrinsics", "pose")))
@@ -262,14 +274,20 @@ def _train_steps(
     net.train()
     steps, every, size = int(cfg["steps"]), int(cfg["checkpoint_every"]), int(cfg["batch_size"])
     dice_weight = float(cfg.get("dice_weight", 0.0))
+    autocast = _autocast_dtype(cfg.get("precision", "float32"))
+    # bfloat16 convolutions are fast on CPUs with bfloat16 units (AMX, AVX512-BF16) only in
+    # channels-last layout; the weights and the optimizer stay float32 (mixed precision).
+    layout = torch.channels_last if autocast else torch.contiguous_format
+    net.to(memory_format=layout)
     bar = tqdm(
         total=steps, initial=done, desc="segmentation training", unit="step", disable=not progress
     )
     total = 0.0
     for step in range(done, steps):
         inputs, label = sampler.batch(step=step, size=size)
-        logits = net(inputs)
-        target, log_probs = net.targets(label), logits.log_softmax(1)
+        with torch.autocast("cpu", dtype=autocast or torch.bfloat16, enabled=autocast is not None):
+            logits = net(inputs.contiguous(memory_format=layout))
+        target, log_probs = net.targets(label), logits.float().log_softmax(1)
         loss = F.nll_loss(log_probs, target, weight=weights)  # the cross-entropy
         if dice_weight:
             loss = loss + dice_weight * soft_dice_loss(log_probs, target)

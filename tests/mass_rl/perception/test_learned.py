@@ -107,8 +107,10 @@ def test_tiny_training_run_writes_everything_and_resumes(tmp_path):
     assert again["miou_all"] == metrics["miou_all"], "a finished run resumes to the same model"
 
 
-def test_a_crash_mid_training_resumes_to_the_uninterrupted_model(tmp_path, monkeypatch):
-    full = train_segmentation(TINY, tmp_path / "full", budget=SimStepBudget(100), progress=False)
+@pytest.mark.parametrize("precision", ["float32", "bfloat16"])
+def test_a_crash_mid_training_resumes_to_the_uninterrupted_model(tmp_path, monkeypatch, precision):
+    config = {**TINY, "precision": precision}
+    full = train_segmentation(config, tmp_path / "full", budget=SimStepBudget(100), progress=False)
     real_batch = training.CropSampler.batch
 
     def crash_at_step_3(self, *, step, size):
@@ -118,14 +120,17 @@ def test_a_crash_mid_training_resumes_to_the_uninterrupted_model(tmp_path, monke
 
     monkeypatch.setattr(training.CropSampler, "batch", crash_at_step_3)
     with pytest.raises(KeyboardInterrupt):
-        train_segmentation(TINY, tmp_path / "cut", budget=SimStepBudget(100), progress=False)
+        train_segmentation(config, tmp_path / "cut", budget=SimStepBudget(100), progress=False)
     monkeypatch.setattr(training.CropSampler, "batch", real_batch)
-    resumed = train_segmentation(TINY, tmp_path / "cut", budget=SimStepBudget(100), progress=False)
+    resumed = train_segmentation(
+        config, tmp_path / "cut", budget=SimStepBudget(100), progress=False
+    )
     a, _ = load_checkpoint(tmp_path / "full" / "segmenter.pt")
     b, _ = load_checkpoint(tmp_path / "cut" / "segmenter.pt")
     for x, y in zip(a.state_dict().values(), b.state_dict().values(), strict=True):
         torch.testing.assert_close(x, y)
     assert resumed["miou_all"] == pytest.approx(full["miou_all"])
+    assert all(p.dtype == torch.float32 for p in a.parameters()), "mixed precision: float32 weights"
 
 
 def test_crops_are_even_aligned_deterministic_and_mostly_on_objects(tmp_path):
@@ -185,9 +190,13 @@ def test_class_weights_favour_rare_classes(tmp_path):
         training._class_weights(data, "focal", len(CLASSES))
 
 
-def test_a_negative_dice_weight_is_refused_before_rendering(tmp_path):
-    with pytest.raises(ValueError, match="dice_weight must be >= 0"):
-        train_segmentation({**TINY, "dice_weight": -1.0}, tmp_path, budget=SimStepBudget(100))
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [("dice_weight", -1.0, "dice_weight must be >= 0"), ("precision", "half", "valid: float32")],
+)
+def test_bad_training_options_are_refused_before_rendering(tmp_path, option, value, message):
+    with pytest.raises(ValueError, match=message):
+        train_segmentation({**TINY, option: value}, tmp_path, budget=SimStepBudget(100))
     assert not any(tmp_path.iterdir()), "nothing was written"
 
 

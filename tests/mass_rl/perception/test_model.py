@@ -21,8 +21,18 @@ def test_half_resolution_logits_and_full_resolution_predictions_for_odd_sizes():
     assert net.targets(label).shape == (1, 19, 25) and net.targets(label)[0, 1, 1] == 2 * 50 + 2
     confidence, index = net.predict(x)
     assert index.shape == confidence.shape == (3, 37, 50)
-    half = logits.argmax(1)
-    assert torch.equal(index[:, ::2, ::2], half) and torch.equal(index[:, 1::2, 1::2], half[:, :18])
+    # The other pixels take a neighbour's prediction: tests/mass_rl/perception/test_upsampling.py.
+    assert torch.equal(index[:, ::2, ::2], logits.argmax(1))
+    torch.testing.assert_close(confidence[:, ::2, ::2], logits.softmax(1).amax(1))
+
+
+def test_confidence_is_the_softmax_top_even_for_logits_far_apart():
+    net = SegmentationNet(num_classes=3).eval()
+    logits = torch.tensor([0.0, -500.0, 1.0]).view(1, 3, 1, 1).expand(1, 3, 4, 4)
+    net.forward = lambda x: logits  # the clamp before exp must not change the result
+    confidence, index = net.predict(torch.zeros(1, 5, 8, 8))
+    assert torch.all(index == 2)
+    torch.testing.assert_close(confidence, torch.full((1, 8, 8), 1 / (1 + math.exp(-1))))
 
 
 def test_prepare_scales_colour_and_depth():
