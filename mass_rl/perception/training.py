@@ -285,7 +285,7 @@ def _train_steps(
     total = 0.0
     for step in range(done, steps):
         inputs, label = sampler.batch(step=step, size=size)
-        with torch.autocast("cpu", dtype=autocast or torch.bfloat16, enabled=autocast is not None):
+        with torch.autocast("cpu", dtype=autocast, enabled=autocast is not None):
             logits = net(inputs.contiguous(memory_format=layout))
         target, log_probs = net.targets(label), logits.float().log_softmax(1)
         loss = F.nll_loss(log_probs, target, weight=weights)  # the cross-entropy

@@ -7,7 +7,7 @@ pixels thin: even the ground-truth labels, subsampled and repeated, score
 only 0.86 mIoU at 224 x 224. Here each pixel instead takes the prediction of
 the one among its 3 x 3 nearest predicted pixels whose input (colour, depth,
 height) is most like its own: the subsampled ground truth then scores 0.99,
-and the shipped model's mIoU rises by about 0.06 (docs/perception.md).
+and a trained model's mIoU rises by about 0.06 (docs/perception.md).
 
 This is joint upsampling in the sense of Kopf et al. (2007), joint bilateral
 upsampling, with the nearest neighbour in (input, position) space instead of
