@@ -8,9 +8,13 @@ widths: [24, 48, 64, 128]
 head_width: 48
 # Residual blocks at 1/16 resolution after the encoder: context for large objects.
 context_blocks: 4
+# Add a feature of the whole image (its mean at 1/16) to every pixel there: room context.
+image_pooling: true
 steps: 24000
 batch_size: 8
 crop: 128
+# Share of crops centred on an object, its class drawn uniformly (rare classes as often as
+# common ones); the rest are uniform over the image.
 object_crop_share: 0.7
 # Mirror each training crop left-right with probability 1/2 (inputs and labels).
 flip: true

@@ -32,9 +32,7 @@ def save_checkpoint(path: Path | str, net: SegmentationNet, **extra: Any) -> Non
         {
             "format": FORMAT,
             "classes": list(CLASSES[: net.num_classes]),
-            "widths": list(net.widths),
-            "head_width": net.head_width,
-            "context_blocks": net.context_blocks,
+            **net.architecture,
             "state_dict": net.state_dict(),
             **extra,
         },
@@ -71,7 +69,9 @@ def load_checkpoint(path: Path | str) -> tuple[SegmentationNet, dict[str, Any]]:
         num_classes=len(CLASSES),
         widths=data["widths"],
         head_width=data["head_width"],
-        context_blocks=data.get("context_blocks", 0),  # absent before the option existed
+        # absent from checkpoints saved before the options existed
+        context_blocks=data.get("context_blocks", 0),
+        image_pooling=data.get("image_pooling", False),
     )
     net.load_state_dict(data["state_dict"])
     extra = {k: v for k, v in data.items() if k not in ("state_dict", "format")}

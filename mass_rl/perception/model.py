@@ -24,6 +24,7 @@ cost three times the network itself on a CPU; the guided choice costs about
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import torch
 from torch import nn
@@ -112,6 +113,10 @@ class SegmentationNet(nn.Module):
             resolution, after the encoder. At 224 x 224 that is 14 x 14
             pixels: each block costs little time but widens what a pixel
             sees by 32 input pixels (whole furniture, not only its texture).
+        image_pooling: keyword-only; add to every 1/16-resolution pixel a feature
+            of the whole image (its mean, through a 1x1 convolution and a ReLU:
+            the image-level features of DeepLabv3, Chen et al. 2017), so a pixel
+            knows what room it is in (shelves are in kitchens, bookshelves not).
 
     Examples:
         >>> net = SegmentationNet().eval()
@@ -131,6 +136,7 @@ class SegmentationNet(nn.Module):
         widths: Sequence[int] = (24, 48, 64, 96),
         head_width: int = 48,
         context_blocks: int = 0,
+        image_pooling: bool = False,
     ):
         super().__init__()
         if len(widths) != 4 or min(widths) <= 0:
@@ -144,6 +150,7 @@ class SegmentationNet(nn.Module):
         self.widths = tuple(int(w) for w in widths)
         self.head_width = int(head_width)
         self.context_blocks = int(context_blocks)
+        self.image_pooling = bool(image_pooling)
         self.stem = nn.Sequential(_conv(INPUTS, w1, stride=2), _separable(w1, w1))
         self.down = nn.ModuleList(
             [
@@ -153,10 +160,25 @@ class SegmentationNet(nn.Module):
             ]
         )
         self.context = nn.Sequential(*(_Residual(w4) for _ in range(self.context_blocks)))
+        self.pooling = (
+            nn.Sequential(nn.AdaptiveAvgPool2d(1), nn.Conv2d(w4, w4, 1), nn.ReLU(inplace=True))
+            if self.image_pooling
+            else None
+        )
         self.up = nn.ModuleList(
             [_separable(w4 + w3, w3), _separable(w3 + w2, w2), _separable(w2 + w1, head_width)]
         )
         self.head = nn.Conv2d(head_width, self.num_classes, 1)
+
+    @property
+    def architecture(self) -> dict[str, Any]:
+        """The shape options besides ``num_classes``, as keywords (checkpoints store them)."""
+        return {
+            "widths": list(self.widths),
+            "head_width": self.head_width,
+            "context_blocks": self.context_blocks,
+            "image_pooling": self.image_pooling,
+        }
 
     @staticmethod
     def prepare(rgb: torch.Tensor, depth: torch.Tensor, height: torch.Tensor) -> torch.Tensor:
@@ -199,6 +221,8 @@ class SegmentationNet(nn.Module):
         for block in self.down:
             skips.append(block(skips[-1]))
         y = self.context(skips.pop())
+        if self.pooling is not None:
+            y = y + self.pooling(y)
         for block in self.up:
             skip = skips.pop()
             y = F.interpolate(y, size=skip.shape[-2:], mode="bilinear", align_corners=False)

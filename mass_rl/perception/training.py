@@ -18,7 +18,7 @@ import torch
 from torch.nn import functional as F
 from tqdm.auto import tqdm
 
-from envs.classes import CLASS_INDEX, PICKUPABLE_TYPES
+from envs.classes import CLASS_INDEX
 from mass_rl.budget import SimStepBudget
 from mass_rl.perception.images import GroundTruthImages, ImageSetConfig, collect_ground_truth_images
 from mass_rl.perception.learned import load_checkpoint, save_checkpoint
@@ -69,6 +69,7 @@ def train_segmentation(
         widths=cfg["widths"],
         head_width=cfg["head_width"],
         context_blocks=int(cfg.get("context_blocks", 0)),
+        image_pooling=bool(cfg.get("image_pooling", False)),
     )
     optimizer = torch.optim.AdamW(net.parameters(), lr=cfg["lr"], weight_decay=cfg["weight_decay"])
     steps = int(cfg["steps"])
@@ -149,17 +150,20 @@ def _class_weights(data: GroundTruthImages, mode: str, num_classes: int) -> torc
 
 
 class CropSampler:
-    """Random training crops from the train images, most of them around a pickupable object.
+    """Random training crops from the train images, most of them centred on an object.
 
-    Pickupable objects cover about 2% of the pixels; crops centred on one
-    (``object_share`` of them) show the model the small classes far more
-    often than whole images would, at a fraction of the pixels per step. The
-    network is fully convolutional, so it then runs on whole images.
+    An object crop (``object_share`` of them) first draws a class uniformly
+    among those in the train images (structure excepted), then an image showing
+    it, then one of its pixels near the crop's centre. Drawn by pixel instead,
+    an egg (2e-5 of the pixels) would centre 100 times fewer crops than a book;
+    drawn by class, every class centres as many, as in rare-class sampling
+    (Hoyer et al., DAFormer, 2022). The network is fully convolutional, so it
+    then runs on whole images.
 
     Args:
-        data: the collected images (all are loaded into memory: 6 bytes a pixel).
+        data: the collected images (all are loaded into memory: 10 bytes a pixel).
         crop: keyword-only; crop edge in pixels (even; cut to the image size).
-        object_share: keyword-only; the share of crops centred near a pickupable pixel.
+        object_share: keyword-only; the share of crops centred on an object.
         flip: keyword-only; mirror each crop left-right with probability 1/2 (all inputs
             and the labels: depth and pixel heights are those of the mirrored scene).
         seed: keyword-only; batch ``step`` is drawn from the seed ``(seed, step)``.
@@ -170,7 +174,7 @@ class CropSampler:
         >>> rgb, depth, label = sampler.batch(step=0, size=8)  # doctest: +SKIP
     """
 
-    ANCHORS = 32  # pickupable pixels remembered per image, to centre crops on
+    ANCHORS = 8  # pixels remembered per class and image, to centre crops on
 
     def __init__(
         self,
@@ -193,27 +197,18 @@ class CropSampler:
         if self.crop <= 0:
             raise ValueError(f"crop must be at least 2 pixels, got {crop!r}")
         self.object_share, self.seed, self.flip = object_share, int(seed), bool(flip)
-        pickupable = np.zeros(256, bool)
-        pickupable[[CLASS_INDEX[t] for t in PICKUPABLE_TYPES]] = True
-        rng = np.random.default_rng(self.seed)  # batches use (seed, step)
-        self.anchors = [
-            _some(np.flatnonzero(pickupable[label]), self.ANCHORS, rng)
-            for label in self.arrays["label"]
-        ]
+        # batches use (seed, step); this stream only picks the remembered pixels
+        self.anchors = _class_anchors(
+            self.arrays["label"], self.ANCHORS, np.random.default_rng(seed)
+        )
 
     def batch(self, *, step: int, size: int) -> tuple[torch.Tensor, torch.Tensor]:
         """Network inputs ``(size, 5, c, c)`` and int64 labels ``(size, c, c)`` of crops."""
         rng = np.random.default_rng([self.seed, step])
         n, h, w = self.arrays["label"].shape
-        rows = rng.integers(n, size=size)
-        corners = [self._corner(int(i), h, w, rng) for i in rows]
+        picks = [self._pick(n, h, w, rng) for _ in range(size)]
         crops = {
-            key: np.stack(
-                [
-                    a[i, y : y + self.crop, x : x + self.crop]
-                    for i, (y, x) in zip(rows, corners, strict=True)
-                ]
-            )
+            key: np.stack([a[i, y : y + self.crop, x : x + self.crop] for i, y, x in picks])
             for key, a in self.arrays.items()
         }
         if self.flip:  # drawn after the crops: without flips the batches stay as they were
@@ -225,17 +220,44 @@ class CropSampler:
         )
         return inputs, torch.from_numpy(crops["label"].astype(np.int64))
 
-    def _corner(self, image: int, h: int, w: int, rng: np.random.Generator) -> tuple[int, int]:
-        """A crop's top-left corner (even, so output pixels keep their input alignment)."""
-        c, anchors = self.crop, self.anchors[image]
-        if len(anchors) and rng.random() < self.object_share:
-            cy, cx = divmod(int(anchors[rng.integers(len(anchors))]), w)
+    def _pick(self, n: int, h: int, w: int, rng: np.random.Generator) -> tuple[int, int, int]:
+        """A crop's image and top-left corner (even: output pixels keep their input alignment)."""
+        c = self.crop
+        if self.anchors and rng.random() < self.object_share:
+            images, pixels = self.anchors[int(rng.integers(len(self.anchors)))]
+            row = int(rng.integers(len(images)))
+            cy, cx = divmod(int(pixels[row, rng.integers(pixels.shape[1])]), w)
             shift = rng.integers(-c // 4, c // 4 + 1, size=2)
-            y, x = cy - c // 2 + shift[0], cx - c // 2 + shift[1]
+            image, y, x = int(images[row]), cy - c // 2 + shift[0], cx - c // 2 + shift[1]
         else:
+            image = int(rng.integers(n))
             y, x = rng.integers(0, h - c + 1), rng.integers(0, w - c + 1)
         y, x = int(np.clip(y, 0, h - c)), int(np.clip(x, 0, w - c))
-        return y - y % 2, x - x % 2
+        return image, y - y % 2, x - x % 2
+
+
+def _class_anchors(
+    labels: np.ndarray, k: int, rng: np.random.Generator
+) -> list[tuple[np.ndarray, np.ndarray]]:
+    """Per class shown (structure excepted): the images showing it, ``k`` of its pixels in each.
+
+    Returns:
+        ``(images, pixels)`` pairs, by class: int64 ``(m,)`` image indices and
+        ``(m, k)`` flat pixel indices (drawn with replacement).
+    """
+    found: dict[int, tuple[list[int], list[np.ndarray]]] = {}
+    for image, label in enumerate(labels.reshape(len(labels), -1)):
+        order = np.argsort(label, kind="stable")  # pixels grouped by class
+        counts = np.bincount(label)
+        ends = np.cumsum(counts)
+        for cls in np.flatnonzero(counts):
+            if cls == CLASS_INDEX["structure"]:
+                continue
+            chosen = order[ends[cls] - counts[cls] + rng.integers(counts[cls], size=k)]
+            images, pixels = found.setdefault(int(cls), ([], []))
+            images.append(image)
+            pixels.append(chosen)
+    return [(np.asarray(images), np.stack(pixels)) for _, (images, pixels) in sorted(found.items())]
 
 
 PRECISIONS = {"float32": None, "bfloat16": torch.bfloat16}
@@ -251,10 +273,6 @@ def _autocast_dtype(precision: str) -> torch.dtype | None:
 def _heights(arrays: dict[str, np.ndarray]) -> torch.Tensor:
     """:func:`pixel_heights` of a shard's (or a slice's) images."""
     return pixel_heights(*(torch.from_numpy(arrays[k]) for k in ("depth", "intrinsics", "pose")))
-
-
-def _some(values: np.ndarray, k: int, rng: np.random.Generator) -> np.ndarray:
-    return values if len(values) <= k else rng.choice(values, k, replace=False)
 
 
 def _train_steps(

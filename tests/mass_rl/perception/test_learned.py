@@ -4,11 +4,12 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 import torch
 
 from envs import CLASSES
-from envs.classes import CLASS_INDEX, PICKUPABLE_TYPES
+from envs.classes import CLASS_INDEX
 from mass_rl.budget import SimStepBudget
 from mass_rl.perception import training
 from mass_rl.perception.images import GroundTruthImages, ImageSetConfig, collect_ground_truth_images
@@ -57,14 +58,15 @@ def test_checkpoint_round_trip_and_segmenter(tmp_path):
         seg(torch.zeros(16, 20, 3, dtype=torch.uint8), torch.ones(16, 20), k, pose[0])
 
 
-def test_a_checkpoint_from_before_context_blocks_loads_without_them(tmp_path):
+def test_a_checkpoint_from_before_context_blocks_and_pooling_loads_without_them(tmp_path):
     net = SegmentationNet(widths=(4, 4, 4, 4), head_width=4)
     save_checkpoint(tmp_path / "s.pt", net)
     data = torch.load(tmp_path / "s.pt", weights_only=True)
-    del data["context_blocks"]
+    del data["context_blocks"], data["image_pooling"]
     torch.save(data, tmp_path / "old.pt")
     loaded, _ = load_checkpoint(tmp_path / "old.pt")
     assert loaded.context_blocks == 0 and len(loaded.context) == 0
+    assert not loaded.image_pooling and loaded.pooling is None
 
 
 def test_bad_checkpoints_give_clear_errors(tmp_path):
@@ -133,7 +135,7 @@ def test_a_crash_mid_training_resumes_to_the_uninterrupted_model(tmp_path, monke
     assert all(p.dtype == torch.float32 for p in a.parameters()), "mixed precision: float32 weights"
 
 
-def test_crops_are_even_aligned_deterministic_and_mostly_on_objects(tmp_path):
+def test_crops_are_even_aligned_deterministic_and_centred_on_objects_of_every_class(tmp_path):
     config = ImageSetConfig(**{**TINY["train_images"], "width": 40, "height": 30})
     collect_ground_truth_images(tmp_path, config, progress=False)
     data = GroundTruthImages(tmp_path)
@@ -145,12 +147,28 @@ def test_crops_are_even_aligned_deterministic_and_mostly_on_objects(tmp_path):
     assert torch.equal(again[1], label) and not torch.equal(
         sampler.batch(step=6, size=20)[1], label
     )
-    pickupable = torch.tensor([CLASS_INDEX[t] for t in PICKUPABLE_TYPES])
-    on_object = torch.isin(label.flatten(1), pickupable).any(1).float().mean()
-    with_objects = sum(len(a) > 0 for a in sampler.anchors) / len(sampler.anchors)
-    assert on_object >= 0.9 * with_objects > 0
+    assert (label != CLASS_INDEX["structure"]).flatten(1).any(1).all(), "each on an object"
+    # Drawn by class, the class of the fewest pixels is in about 1/K of the crops (K
+    # classes shown); drawn by pixel it would be in hardly any.
+    labels = torch.cat([sampler.batch(step=s, size=50)[1] for s in range(20)]).flatten(1)
+    shown = torch.from_numpy(sampler.arrays["label"]).flatten().bincount()
+    shown[CLASS_INDEX["structure"]] = 0
+    rarest = int(torch.where(shown > 0, shown, shown.max() + 1).argmin())
+    assert shown[rarest] / shown.sum() < 0.01
+    assert (labels == rarest).any(1).float().mean() >= 0.5 / len(sampler.anchors)
     with pytest.raises(ValueError, match="object_crop_share"):
         training.CropSampler(data, crop=12, object_share=1.5, seed=0)
+
+
+def test_class_anchors_are_pixels_of_their_class_in_each_image_showing_it():
+    labels = np.zeros((3, 4, 5), np.uint8)  # structure everywhere, then two objects
+    labels[0, 1, 2] = labels[2, 3, 4] = 7
+    labels[1, :2, :] = 9
+    anchors = training._class_anchors(labels, 4, np.random.default_rng(0))
+    assert [images.tolist() for images, _ in anchors] == [[0, 2], [1]]
+    for cls, (images, pixels) in zip((7, 9), anchors, strict=True):
+        assert pixels.shape == (len(images), 4)
+        assert (labels.reshape(3, -1)[images[:, None], pixels] == cls).all()
 
 
 def test_flipped_crops_mirror_inputs_and_labels_together(tmp_path):
@@ -217,12 +235,17 @@ def test_soft_dice_loss_weighs_each_present_class_alike():
     assert uniform.grad[0, 1, 0, 0] < 0, "raising the missed class's logit lowers the loss"
 
 
-@pytest.mark.parametrize("context_blocks", [0, 2])
+@pytest.mark.parametrize(("context_blocks", "image_pooling"), [(0, False), (2, True)])
 def test_the_segmenter_runs_a_folded_network_that_predicts_what_the_checkpoint_does(
-    tmp_path, context_blocks
+    tmp_path, context_blocks, image_pooling
 ):
     torch.manual_seed(0)
-    net = SegmentationNet(widths=(8, 8, 8, 8), head_width=8, context_blocks=context_blocks)
+    net = SegmentationNet(
+        widths=(8, 8, 8, 8),
+        head_width=8,
+        context_blocks=context_blocks,
+        image_pooling=image_pooling,
+    )
     net.train()
     x = torch.rand(2, 5, 16, 16)
     for _ in range(3):  # move the BatchNorm statistics away from their defaults
@@ -236,7 +259,7 @@ def test_the_segmenter_runs_a_folded_network_that_predicts_what_the_checkpoint_d
     pose = torch.tensor([0.0, 0, 1.5, 0, 0.5]).expand(2, 5)
     out = segmenter(rgb, depth, k, pose)
     reference, _ = load_checkpoint(tmp_path / "s.pt")
-    assert reference.context_blocks == context_blocks
+    assert reference.architecture == net.architecture
     with torch.inference_mode():
         inputs = reference.prepare(rgb, depth, pixel_heights(depth, k, pose))
         confidence, index = reference.predict(inputs)

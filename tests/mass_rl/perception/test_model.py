@@ -79,6 +79,29 @@ def test_bad_widths():
         SegmentationNet(context_blocks=-1)
 
 
+def test_image_pooling_adds_one_feature_of_the_whole_image_to_every_context_pixel():
+    torch.manual_seed(0)
+    plain = SegmentationNet(num_classes=3, widths=(4, 4, 4, 4), head_width=4).eval()
+    pooled = SegmentationNet(num_classes=3, widths=(4, 4, 4, 4), head_width=4, image_pooling=True)
+    pooled.eval()
+    assert pooled.load_state_dict(plain.state_dict(), strict=False).unexpected_keys == []
+    x = torch.rand(2, 5, 64, 64)
+    with torch.no_grad():
+        pooled.pooling[1].weight.zero_()
+        pooled.pooling[1].bias.fill_(-1.0)  # the ReLU then adds 0
+        torch.testing.assert_close(pooled(x), plain(x))
+        pooled.pooling[1].bias.fill_(1.0)
+        assert not torch.allclose(pooled(x), plain(x))
+        pooled.pooling[1].weight.fill_(0.5)
+        features = torch.rand(2, 4, 4, 4)
+        image_feature = pooled.pooling(features)  # one per image, added at every pixel
+        assert image_feature.shape == (2, 4, 1, 1)
+        features[0, :, 0, 0] += 1.0
+        moved = pooled.pooling(features) - image_feature
+        assert moved[0].abs().max() > 0 and moved[1].abs().max() == 0
+    assert pooled.architecture["image_pooling"] and not plain.architecture["image_pooling"]
+
+
 def test_context_blocks_are_residual_refinements_of_the_plain_network():
     torch.manual_seed(0)
     plain = SegmentationNet(num_classes=3, widths=(4, 4, 4, 4), head_width=4).eval()
