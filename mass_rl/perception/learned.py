@@ -65,14 +65,7 @@ def load_checkpoint(path: Path | str) -> tuple[SegmentationNet, dict[str, Any]]:
             f"{path} was trained for another class table ({len(data['classes'])} classes); "
             f"this code has {len(CLASSES)} (envs.CLASSES): retrain with train.py algo=segmentation"
         )
-    net = SegmentationNet(
-        num_classes=len(CLASSES),
-        widths=data["widths"],
-        head_width=data["head_width"],
-        # absent from checkpoints saved before the options existed
-        context_blocks=data.get("context_blocks", 0),
-        image_pooling=data.get("image_pooling", False),
-    )
+    net = SegmentationNet.from_options(data, num_classes=len(CLASSES))
     net.load_state_dict(data["state_dict"])
     extra = {k: v for k, v in data.items() if k not in ("state_dict", "format")}
     return net.eval(), extra

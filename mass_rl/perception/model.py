@@ -23,7 +23,7 @@ cost three times the network itself on a CPU; the guided choice costs about
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import Any
 
 import torch
@@ -35,11 +35,13 @@ from envs.classes import CLASSES
 from mass_rl.mapping.projection import pixel_rays
 from mass_rl.perception.upsampling import guided_upsample
 
-__all__ = ["SegmentationNet", "fold_batch_norms", "pixel_heights"]
+__all__ = ["ARCHITECTURE", "SegmentationNet", "fold_batch_norms", "pixel_heights"]
 
 DEPTH_SCALE = 5.0  # metres to roughly unit range (rooms are at most 8 m across)
 HEIGHT_SCALE = 2.0  # metres to roughly unit range (ceilings are at 2.6 m)
 INPUTS = 5  # RGB, depth, height
+# The shape options besides num_classes: what configs set and checkpoints store.
+ARCHITECTURE = ("widths", "head_width", "context_blocks", "image_pooling")
 
 
 def pixel_heights(
@@ -172,13 +174,17 @@ class SegmentationNet(nn.Module):
 
     @property
     def architecture(self) -> dict[str, Any]:
-        """The shape options besides ``num_classes``, as keywords (checkpoints store them)."""
-        return {
-            "widths": list(self.widths),
-            "head_width": self.head_width,
-            "context_blocks": self.context_blocks,
-            "image_pooling": self.image_pooling,
-        }
+        """The shape options (:data:`ARCHITECTURE`) of this network, as keywords."""
+        return {name: getattr(self, name) for name in ARCHITECTURE}
+
+    @classmethod
+    def from_options(cls, options: Mapping[str, Any], **kwargs: Any) -> SegmentationNet:
+        """The network of the shape options found in ``options`` (a config or a checkpoint).
+
+        Options absent from ``options`` take their defaults (checkpoints saved before
+        an option existed lack it); ``kwargs`` go to the constructor as they are.
+        """
+        return cls(**{name: options[name] for name in ARCHITECTURE if name in options}, **kwargs)
 
     @staticmethod
     def prepare(rgb: torch.Tensor, depth: torch.Tensor, height: torch.Tensor) -> torch.Tensor:

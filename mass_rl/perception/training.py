@@ -65,12 +65,7 @@ def train_segmentation(
     )
     collect_ground_truth_images(out / "images" / "val", val_set, budget=budget, progress=progress)
     torch.manual_seed(seed)
-    net = SegmentationNet(
-        widths=cfg["widths"],
-        head_width=cfg["head_width"],
-        context_blocks=int(cfg.get("context_blocks", 0)),
-        image_pooling=bool(cfg.get("image_pooling", False)),
-    )
+    net = SegmentationNet.from_options(cfg)
     optimizer = torch.optim.AdamW(net.parameters(), lr=cfg["lr"], weight_decay=cfg["weight_decay"])
     steps = int(cfg["steps"])
     scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=cfg["lr"], total_steps=steps)
