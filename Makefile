@@ -10,7 +10,7 @@ PYTEST_ARGS ?=
 
 help:
 	@echo "make install  create .venv and install mass-rl with dev extras"
-	@echo "make demo     expert on 5 val episodes, an episode and a map rendered, MassAgent on 3 (outputs/demo)"
+	@echo "make demo     expert on 5 val episodes, an episode and a map rendered, MassAgent (learned search) on 3 (outputs/demo)"
 	@echo "make test     run the test suite"
 	@echo "make lint     ruff check + ruff format --check"
 	@echo "make format   ruff format + ruff check --fix"
@@ -30,7 +30,7 @@ demo: $(STAMP)
 	$(PY) evaluate.py agent=expert split=val episodes=5 output_dir=outputs/demo
 	$(PY) -m envs.show split=val scene=0 episode=3 out=outputs/demo/show
 	$(PY) -m mass_rl.evaluation.show_map split=val scene=0 episode=0 out=outputs/demo/map
-	$(PY) evaluate.py agent=mass perception=learned search=frontier split=val episodes=3 figures=true output_dir=outputs/demo/mass
+	$(PY) evaluate.py agent=mass perception=learned search=learned split=val episodes=3 figures=true output_dir=outputs/demo/mass
 
 test: $(STAMP)
 	$(PY) -m pytest $(PYTEST_ARGS)

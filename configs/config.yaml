@@ -3,7 +3,8 @@
 defaults:
   - agent: expert
   - env: default
-  # Used by agent=mass only: its segmenter (gt | learned) and search (random | frontier | oracle).
+  # Used by agent=mass only: its segmenter (gt | learned) and search
+  # (random | frontier | learned | oracle).
   - perception: gt
   - search: frontier
   - _self_

@@ -470,6 +470,8 @@ METRIC_NAMES: tuple[str, ...] = (
     "num_broken",
     "prop_obj_seen",
     "prop_visited",
+    "prop_changed_seen_walkthrough",
+    "prop_changed_seen_unshuffle",
 )
 
 
@@ -589,4 +591,30 @@ def walkthrough_metrics(
     return {
         "prop_obj_seen": float(prop_seen),
         "prop_visited": float(visited_cells / reachable_cells),
+    }
+
+
+def changed_seen_metrics(
+    seen_by_phase: Sequence[Collection[str]], *, changed: Collection[str]
+) -> dict[str, float]:
+    """How much of what must be rearranged each phase saw (not a RoomR metric).
+
+    Args:
+        seen_by_phase: per phase (walkthrough, unshuffle), the names of the objects seen.
+        changed: keyword-only; the names the shuffle changed (moved pickupables and
+            openables whose openness changed).
+
+    Returns:
+        ``prop_changed_seen_walkthrough`` and ``prop_changed_seen_unshuffle``: the share
+        of ``changed`` seen in that phase (1.0 when nothing changed).
+
+    Examples:
+        >>> changed_seen_metrics([{"mug", "bed"}, set()], changed=["mug", "book"])
+        {'prop_changed_seen_walkthrough': 0.5, 'prop_changed_seen_unshuffle': 0.0}
+    """
+    want = set(changed)
+    names = ("walkthrough", "unshuffle")
+    return {
+        f"prop_changed_seen_{name}": len(want & set(seen)) / len(want) if want else 1.0
+        for name, seen in zip(names, seen_by_phase, strict=True)
     }

@@ -19,7 +19,8 @@ or an oracle search policy, the privileged ablations, bring their own inputs.
 
 from __future__ import annotations
 
-from collections.abc import Generator, Mapping, Sequence
+from collections.abc import Callable, Generator, Mapping, Sequence
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -40,11 +41,25 @@ from mass_rl.rearrange import (
 )
 from mass_rl.search import SearchPolicy
 
-__all__ = ["MassAgent"]
+__all__ = ["GoalRequest", "MapSource", "MassAgent"]
 
 PICKUPABLE = [CLASS_INDEX[t] for t in PICKUPABLE_TYPES]
 LOOK_AROUND = ("rotate_left",) * 3  # at each goal: the other three headings
 FIXED = ("placed", "toggled")
+
+#: Phase -> that phase's map, for an agent whose maps someone else keeps (a map Transform).
+MapSource = Callable[[int], SemanticVoxelMap]
+
+
+@dataclass(frozen=True)
+class GoalRequest:
+    """The agent's plan asks for its next navigation goals (:meth:`MassAgent.decide`).
+
+    Args:
+        phase: the phase the goals are for (0 walkthrough, 1 unshuffle).
+    """
+
+    phase: int
 
 
 class MassAgent:
@@ -62,8 +77,17 @@ class MassAgent:
         explore_steps: keyword-only; steps each phase may spend exploring
             (walkthrough, unshuffle); the unshuffle's rest goes to rearranging.
         max_attempts: keyword-only; pickups tried per object.
+        max_goal_steps: keyword-only; steps the agent may walk towards one
+            navigation goal before it gives up on it and looks around where it
+            stands; ``None``: no limit but the phase's ``explore_steps``.
         seed: keyword-only; the episode's seed (the search policy's choices).
         map_options: keyword-only; options of both phases' maps.
+        maps: keyword-only; where the agent reads its maps when another
+            component keeps them (e.g. ``functools.partial(transform.voxel_map, 0)``
+            of a :class:`~mass_rl.transforms.SemanticMapTransform` that fuses
+            every frame before the agent sees it); the agent then fuses
+            nothing itself and needs no segmenter. ``None``: the agent keeps
+            its own pair of maps, fed by ``segmenter``.
         ground_truth: keyword-only; the episode's true changes
             ``(moved, opened)``, used only to score the detected
             disagreements in :meth:`episode_record`, never to act.
@@ -85,18 +109,24 @@ class MassAgent:
     def __init__(
         self,
         *,
-        segmenter: Segmenter,
+        segmenter: Segmenter | None,
         search: SearchPolicy,
         detector: MapDisagreementDetector | None = None,
         explore_steps: tuple[int, int] = (240, 250),
         max_attempts: int = 2,
+        max_goal_steps: int | None = None,
         seed: int = 0,
         map_options: Mapping[str, Any] | None = None,
         ground_truth: tuple[Sequence[GroundTruthChange], Sequence[GroundTruthOpenable]]
         | None = None,
+        maps: MapSource | None = None,
     ):
-        if not isinstance(segmenter, Segmenter):
-            raise TypeError(f"segmenter must be a Segmenter, got {type(segmenter).__name__}")
+        if maps is None and not isinstance(segmenter, Segmenter):
+            raise TypeError(
+                f"segmenter must be a Segmenter (or give maps=), got {type(segmenter).__name__}"
+            )
+        if maps is not None and not callable(maps):
+            raise TypeError(f"maps must map a phase to its SemanticVoxelMap, got {maps!r}")
         if not isinstance(search, SearchPolicy):
             raise TypeError(f"search must be a SearchPolicy, got {type(search).__name__}")
         if len(explore_steps) != 2 or min(explore_steps) < 0:
@@ -105,9 +135,17 @@ class MassAgent:
         self.search = search
         self.detector = MapDisagreementDetector() if detector is None else detector
         self.explore_steps = tuple(int(s) for s in explore_steps)
+        if max_goal_steps is not None and not (
+            isinstance(max_goal_steps, int) and max_goal_steps > 0
+        ):
+            raise ValueError(
+                f"max_goal_steps must be a step count >= 1 or None, got {max_goal_steps!r}"
+            )
+        self.max_goal_steps = max_goal_steps
         self.seed = int(seed)
         self.map_options = dict(map_options or {})
         self.ground_truth = ground_truth
+        self.map_source = maps
         self.traversability = Traversability()
         self.follower = PathFollower(LatticePlanner(self.traversability))
         self.rearranger = RearrangementPolicy(self.follower, max_attempts=max_attempts)
@@ -116,7 +154,8 @@ class MassAgent:
     def reset(self, obs: Mapping) -> None:
         """Start an episode: fresh maps, traversability, search budget and plan."""
         del obs
-        self.maps = [SemanticVoxelMap(**self.map_options) for _ in range(2)]
+        if self.map_source is None:
+            self._own_maps = [SemanticVoxelMap(**self.map_options) for _ in range(2)]
         self.traversability.reset()
         self.follower.reset()
         self.search.reset(seed=self.seed)
@@ -126,20 +165,60 @@ class MassAgent:
         self._obs: Mapping | None = None
         self._plan = self._episode()
         self._started = False
+        self._request: GoalRequest | None = None
+
+    @property
+    def maps(self) -> list[SemanticVoxelMap]:
+        """The walkthrough's and the unshuffle's maps (the agent's own, or ``maps``')."""
+        if self.map_source is None:
+            return self._own_maps
+        return [self.map_source(phase) for phase in (0, 1)]
 
     def act(self, obs: Mapping) -> int:
         """Observe ``obs`` (segment, map, traversability) and return the next action index."""
+        self.observe(obs)
+        return action_index(self.decide())
+
+    def observe(self, obs: Mapping) -> None:
+        """Take in an observation: fuse it into its phase's map, refresh the traversability.
+
+        With ``maps``, the map is already fused; only the traversability is refreshed.
+        """
         phase = int(np.asarray(obs["phase"]).reshape(()))
         if phase != self._phase:  # the walkthrough ended: plan on the unshuffle's own map
             self._phase = phase
             self.traversability.reset()
             self.follower.reset()
-        self._observe(obs, phase)
+        if self.map_source is None:
+            self._update_map(obs, self.maps[phase])
+        self._update_traversability(phase)
         self._obs = obs
-        name = self._plan.send(obs) if self._started else next(self._plan)
-        self._started = True
-        self.steps[phase] += 1
-        return action_index(name)
+
+    def decide(self, *, pause_at_goals: bool = False) -> str | GoalRequest:
+        """The next action's name for the last observation.
+
+        Each time the plan needs navigation goals, ``search.next_goals`` is
+        asked; with ``pause_at_goals`` the :class:`GoalRequest` is returned
+        instead, and the next call asks ``search`` and goes on. This is how a
+        high-level env (:class:`~mass_rl.search.SemanticSearchEnv`) hands each
+        goal to an outside policy: set the goal on the search policy, then
+        call again.
+
+        Returns:
+            An action name of ``envs.ACTIONS``, or (``pause_at_goals``) a request.
+        """
+        if self._request is not None:
+            step = self._plan.send(self._next_goals(self._request))
+        else:
+            step = self._plan.send(self._obs) if self._started else next(self._plan)
+        self._started, self._request = True, None
+        while isinstance(step, GoalRequest):
+            if pause_at_goals:
+                self._request = step
+                return step
+            step = self._plan.send(self._next_goals(step))
+        self.steps[self._phase] += 1
+        return step
 
     def episode_record(self) -> dict:
         """What the agent found and did: disagreements, outcomes, and their scores.
@@ -174,10 +253,6 @@ class MassAgent:
         return record
 
     # -- per step --------------------------------------------------------------------------------
-    def _observe(self, obs: Mapping, phase: int) -> None:
-        self._update_map(obs, self.maps[phase])
-        self._update_traversability(phase)
-
     def _update_map(self, obs: Mapping, vmap: SemanticVoxelMap) -> None:
         inputs = [torch.as_tensor(_lookup(obs, key)) for key in self.segmenter.in_keys]
         seg = self.segmenter(*inputs)
@@ -204,7 +279,7 @@ class MassAgent:
         )
 
     # -- the plan ----------------------------------------------------------------------------------
-    def _episode(self) -> Generator[str, Mapping, None]:
+    def _episode(self) -> Generator[str | GoalRequest, Any, None]:
         yield from self._explore(0)
         yield "done"  # ends the walkthrough
         yield from self._explore(1)
@@ -218,13 +293,19 @@ class MassAgent:
         while True:
             yield "done"
 
-    def _explore(self, phase: int) -> Generator[str, Mapping, None]:
+    def _next_goals(self, request: GoalRequest) -> list:
+        pose = LatticePose.from_pose(self._obs["pose"], self.traversability.lattice)
+        return self.search.next_goals(
+            vmap=self.maps[request.phase],
+            traversability=self.traversability,
+            pose=pose,
+            phase=request.phase,
+        )
+
+    def _explore(self, phase: int) -> Generator[str | GoalRequest, Any, None]:
         cap = self.explore_steps[phase]
         while self.steps[phase] < cap:
-            pose = LatticePose.from_pose(self._obs["pose"], self.traversability.lattice)
-            goals = self.search.next_goals(
-                vmap=self.maps[phase], traversability=self.traversability, pose=pose, phase=phase
-            )
+            goals = yield GoalRequest(phase)
             if not goals:
                 return
             self.follower.set_goals(goals)
@@ -232,6 +313,9 @@ class MassAgent:
                 if self.steps[phase] >= cap:
                     self.follower.reset()  # its last move's outcome is not read: forget it
                     return
+                if self.max_goal_steps is not None and self.follower.steps > self.max_goal_steps:
+                    self.follower.reset()  # as above; look around here instead
+                    break
                 yield action
             for action in LOOK_AROUND:
                 if self.steps[phase] >= cap:

@@ -264,6 +264,8 @@ def test_mass_agent_configs_and_which_need_privileged_observations():
         ("learned", "oracle", True),
         ("learned", "frontier", False),
         ("learned", "random", False),
+        ("learned", "learned", False),
+        ("gt", "learned", True),
     ]:
         cfg = _compose(["agent=mass", f"perception={perception}", f"search={search}"])
         assert cfg.agent.perception.name == perception and cfg.agent.search.name == search

@@ -65,6 +65,7 @@ class _Episode:
     agent: AgentPose | None = None
     steps: list[int] = field(default_factory=lambda: [0, 0])
     seen: set[str] = field(default_factory=set)
+    seen_by_phase: tuple[set[str], set[str]] = field(default_factory=lambda: (set(), set()))
     visited: set[tuple[int, int]] = field(default_factory=set)
     reachable_cells: int = 0
     energy: float = 0.0
@@ -141,6 +142,19 @@ class RearrangeSim:
     @property
     def agent(self) -> AgentPose:
         return self._require_episode().agent
+
+    def changed_seen(self) -> tuple[int, int]:
+        """Ground truth: how many of the shuffle's changed objects each phase has seen so far.
+
+        For training rewards and evaluation only; agents must not read it.
+
+        Raises:
+            RuntimeError: before the first reset.
+        """
+        ep = self._require_episode()
+        changed = set(ep.task.changed)
+        walkthrough, unshuffle = (len(changed & seen) for seen in ep.seen_by_phase)
+        return walkthrough, unshuffle
 
     @property
     def steps_per_phase(self) -> tuple[int, int]:
@@ -412,28 +426,31 @@ class RearrangeSim:
         return 5.0 * (fraction + float(fraction > 0.98)) if fraction > 0.5 else 0.0
 
     def _track_seen(self) -> float:
-        """Add what is visible now to the walkthrough's seen set; the reward for new sightings."""
+        """Note what is visible now in the phase's seen set; the walkthrough's sighting reward."""
         ep = self._episode
-        total = len(self._scored_names())
-        before = len(ep.seen)
         objects, openables = self.world.visible(ep.agent)
         names = [self.world.objects[k].name for k in objects] + [
             self.world.openables[k].name for k in openables
         ]
+        ep.seen_by_phase[ep.phase].update(names)
+        if ep.phase:
+            return 0.0
+        before = len(ep.seen)
         ep.seen.update(names)
-        return 5.0 * (len(ep.seen) - before) / total
+        return 5.0 * (len(ep.seen) - before) / len(self._scored_names())
 
     def _final_metrics(self) -> dict[str, float]:
         ep = self._episode
         end = self.world.poses(hand=self._hand())
         metrics = M.rearrangement_metrics(self._goal_poses(), ep.start_poses, end)
-        return {**metrics, **ep.walkthrough_metrics}
+        seen = M.changed_seen_metrics(ep.seen_by_phase, changed=ep.task.changed)
+        return {**metrics, **ep.walkthrough_metrics, **seen}
 
     # -- observations ----------------------------------------------------------------------------
     def _observe(self, *, action_success: bool) -> dict:
         ep = self._episode
         rgb, depth, seg = self.world.render(ep.agent)
-        self._sight_reward = self._track_seen() if ep.phase == 0 and not ep.finished else 0.0
+        self._sight_reward = 0.0 if ep.finished else self._track_seen()
         held = (
             -1
             if self.world.held is None

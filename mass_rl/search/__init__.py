@@ -28,21 +28,45 @@ from __future__ import annotations
 
 from mass_rl.search.budget import PHASES, SearchBudget
 from mass_rl.search.exploration import FrontierSearchPolicy, RandomSearchPolicy
-from mass_rl.search.oracle import OracleSearchPolicy
+from mass_rl.search.learned import LearnedSearchPolicy
+from mass_rl.search.network import (
+    SemanticSearchPolicy,
+    load_search_checkpoint,
+    masked_log_probs,
+    save_search_checkpoint,
+)
+from mass_rl.search.observation import (
+    SEARCH_CELL_SIZE,
+    SEARCH_PLANES,
+    context_observation,
+    search_observation,
+)
+from mass_rl.search.oracle import EXPERT_SIGMA, OracleSearchPolicy, oracle_expert_distribution
 from mass_rl.search.policy import Goal, SearchContext, SearchPolicy
 from mass_rl.search.registry import SEARCH_POLICIES, make_search_policy
 from mass_rl.search.top_down import TopDownCells
 
 __all__ = [
+    "EXPERT_SIGMA",
     "PHASES",
+    "SEARCH_CELL_SIZE",
+    "SEARCH_PLANES",
     "SEARCH_POLICIES",
     "FrontierSearchPolicy",
     "Goal",
+    "LearnedSearchPolicy",
     "OracleSearchPolicy",
     "RandomSearchPolicy",
     "SearchBudget",
     "SearchContext",
     "SearchPolicy",
+    "SemanticSearchPolicy",
     "TopDownCells",
+    "context_observation",
+    "load_search_checkpoint",
     "make_search_policy",
+    "masked_log_probs",
+    "oracle_expert_distribution",
+    "save_search_checkpoint",
+    "search_observation",
 ]

@@ -19,8 +19,11 @@ from envs.sim.world import VISIBILITY_DISTANCE
 from mass_rl.navigation import LatticePose, Viewpoint, viewpoints
 from mass_rl.search.budget import PHASES, check_phase
 from mass_rl.search.policy import Goal, SearchContext, SearchPolicy
+from mass_rl.search.top_down import TopDownCells
 
-__all__ = ["OracleSearchPolicy"]
+__all__ = ["EXPERT_SIGMA", "OracleSearchPolicy", "oracle_expert_distribution"]
+
+EXPERT_SIGMA = 0.75  # metres: the expert's modes (paper, Section 3)
 
 OracleTargets = Mapping[int, Sequence[Sequence[float]]]
 
@@ -158,3 +161,60 @@ def _moves_to(target: list[Viewpoint], context: SearchContext) -> float:
     lattice = context.traversability.lattice
     cells = [view.cell for view in target if lattice.contains(view.cell)]
     return min((float(context.distances[lattice.index(c)]) for c in cells), default=np.inf)
+
+
+def oracle_expert_distribution(
+    targets: Sequence[Sequence[float]],
+    *,
+    allowed: np.ndarray | None = None,
+    sigma: float = EXPERT_SIGMA,
+    cells: TopDownCells | None = None,
+) -> np.ndarray:
+    """The imitation target (paper, Eq. 2): a Gaussian mixture over the search cells.
+
+    Privileged, for training labels only: one isotropic mode of standard
+    deviation ``sigma`` at the x-y place of each target (the objects that must
+    be rearranged, in the relative frame), evaluated at each top-down cell's
+    lattice point, summed and normalised over the ``allowed`` cells.
+
+    Args:
+        targets: ``(x, y[, z])`` points; ``z`` is ignored.
+        allowed: keyword-only; bool top-down-shaped, the cells a goal may be
+            (the action mask); the mass elsewhere is dropped. ``None``: all.
+        sigma: keyword-only; the modes' standard deviation, metres (> 0).
+        cells: keyword-only; the top-down cells (default 0.25 m on the default grid).
+
+    Returns:
+        float32 top-down-shaped probabilities summing to 1, or all zeros when
+        there is no target or no allowed cell near one (nothing to imitate).
+
+    Raises:
+        ValueError: for a non-positive ``sigma``, targets that are no points,
+            or an ``allowed`` mask of the wrong shape.
+
+    Examples:
+        >>> p = oracle_expert_distribution([(1.0, 0.0, 0.8)])
+        >>> float(p.sum()), np.unravel_index(p.argmax(), p.shape)
+        (1.0, (np.int64(36), np.int64(32)))
+    """
+    cells = TopDownCells() if cells is None else cells
+    if not (math.isfinite(sigma) and sigma > 0):
+        raise ValueError(f"sigma must be a positive number of metres, got {sigma!r}")
+    where = cells.points()  # (X, Y, 2)
+    if not len(targets):
+        return np.zeros(where.shape[:2], dtype=np.float32)
+    points = np.asarray(targets, dtype=np.float64)
+    if points.ndim != 2 or points.shape[1] not in (2, 3) or not np.isfinite(points).all():
+        raise ValueError(f"targets must be finite (x, y) or (x, y, z) points, got {targets!r}")
+    squared = ((where[:, :, None, :] - points[None, None, :, :2]) ** 2).sum(-1)
+    density = np.exp(-squared / (2 * sigma**2)).sum(-1)
+    if allowed is not None:
+        allowed = np.asarray(allowed, dtype=bool)
+        if allowed.shape != density.shape:
+            raise ValueError(f"allowed must have shape {density.shape}, got {allowed.shape}")
+        density = density * allowed
+    total = density.sum()
+    # Below 1e-12 of a mode's peak nothing near a target is allowed: no label, not noise.
+    if not total > 1e-12:
+        return np.zeros(density.shape, dtype=np.float32)
+    return (density / total).astype(np.float32)

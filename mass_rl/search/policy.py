@@ -137,12 +137,22 @@ class SearchPolicy(ABC):
             )
         if not self.budget.remaining(phase):
             return []
-        distances = self._planner_for(traversability).distances([pose.cell]).view()
-        distances.flags.writeable = False  # a view of the planner's cached search
-        goals = self.propose(SearchContext(vmap, traversability, pose, phase, distances))
+        goals = self.propose(self.context(vmap, traversability, pose, phase))
         if goals:
             self.budget.spend(phase)
         return goals
+
+    def context(
+        self,
+        vmap: SemanticVoxelMap | None,
+        traversability: Traversability,
+        pose: LatticePose,
+        phase: int,
+    ) -> SearchContext:
+        """What :meth:`propose` sees for these inputs: they and the path lengths from the agent."""
+        distances = self._planner_for(traversability).distances([pose.cell]).view()
+        distances.flags.writeable = False  # a view of the planner's cached search
+        return SearchContext(vmap, traversability, pose, phase, distances)
 
     @abstractmethod
     def propose(self, context: SearchContext) -> list[Goal]:

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 from mass_rl.search.exploration import FrontierSearchPolicy, RandomSearchPolicy
+from mass_rl.search.learned import LearnedSearchPolicy
 from mass_rl.search.oracle import OracleSearchPolicy
 from mass_rl.search.policy import SearchPolicy
 
 __all__ = ["SEARCH_POLICIES", "make_search_policy"]
 
-# Name -> class; a new policy (e.g. the learned one) adds its entry here.
+# Name -> class; a new policy adds its entry here.
 SEARCH_POLICIES: dict[str, type[SearchPolicy]] = {
     "frontier": FrontierSearchPolicy,
+    "learned": LearnedSearchPolicy,
     "oracle": OracleSearchPolicy,
     "random": RandomSearchPolicy,
 }
@@ -20,7 +22,7 @@ def make_search_policy(name: str, **options) -> SearchPolicy:
     """Build the search policy registered as ``name``.
 
     Args:
-        name: one of :data:`SEARCH_POLICIES`: ``frontier``, ``oracle``, ``random``.
+        name: one of :data:`SEARCH_POLICIES`: ``frontier``, ``learned``, ``oracle``, ``random``.
         **options: the policy's keyword options, e.g. ``goals_per_phase``.
 
     Returns:
@@ -36,7 +38,7 @@ def make_search_policy(name: str, **options) -> SearchPolicy:
         >>> make_search_policy("learnt")
         Traceback (most recent call last):
         ...
-        ValueError: unknown search policy 'learnt'; valid names: frontier, oracle, random
+        ValueError: unknown search policy 'learnt'; valid names: frontier, learned, oracle, random
     """
     if name not in SEARCH_POLICIES:
         raise ValueError(

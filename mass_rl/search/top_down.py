@@ -92,6 +92,16 @@ class TopDownCells:
             raise ValueError(f"index {tuple(index)} is off the top-down map of shape {self.shape}")
         return int(self._lattice_coords(0)[i]), int(self._lattice_coords(1)[j])
 
+    def points(self) -> np.ndarray:
+        """float ``(*shape, 2)``: the x-y position (metres) of each top-down cell's lattice cell.
+
+        Examples:
+            >>> TopDownCells().points()[33, 30].tolist()
+            [0.25, -0.5]
+        """
+        x, y = (self._lattice_coords(axis) * self.step for axis in (0, 1))
+        return np.stack(np.meshgrid(x, y, indexing="ij"), axis=-1)
+
     def to_index(self, cell: Cell) -> tuple[int, int]:
         """The top-down cell that holds lattice cell ``cell``'s point.
 
