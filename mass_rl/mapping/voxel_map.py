@@ -321,7 +321,10 @@ class SemanticVoxelMap:
         values = self._store["values"]
         if cls is not None:
             return values[rows, cls].float() * scale
-        return values[rows].float() * scale[:, None]
+        # index_select and an in-place product: the same float32 products as
+        # ``values[rows].float() * scale``, about 3x faster on float16 rows (the top-down
+        # map reads tens of thousands of them per step).
+        return values.index_select(0, rows).float().mul_(scale[:, None])
 
     # -- update ----------------------------------------------------------------------------------
     def update(
@@ -615,16 +618,20 @@ class SemanticVoxelMap:
 
     def _checked_columns(self, columns: TensorLike) -> torch.Tensor:
         """``columns`` as int64 flat column indices, each in ``[0, X * Y)``."""
-        columns = torch.as_tensor(columns, device=self.device)
         nx, ny, _ = self.grid.shape
-        if columns.dim() != 1 or columns.is_floating_point() or columns.dtype == torch.bool:
+        return self._checked_indices(columns, nx * ny, "columns")
+
+    def _checked_indices(self, indices: TensorLike, n: int, name: str) -> torch.Tensor:
+        """``indices`` as int64 flat indices, each in ``[0, n)``; ``name`` is for the errors."""
+        indices = torch.as_tensor(indices, device=self.device)
+        if indices.dim() != 1 or indices.is_floating_point() or indices.dtype == torch.bool:
             raise ValueError(
-                f"columns must be 1D integer indices, got {columns.dtype} {columns.shape}"
+                f"{name} must be 1D integer indices, got {indices.dtype} {indices.shape}"
             )
-        columns = columns.to(torch.int64)
-        if len(columns) and not (0 <= int(columns.min()) and int(columns.max()) < nx * ny):
-            raise ValueError(f"columns must be flat indices in [0, {nx * ny})")
-        return columns
+        indices = indices.to(torch.int64)
+        if len(indices) and not (0 <= int(indices.min()) and int(indices.max()) < n):
+            raise ValueError(f"{name} must be flat indices in [0, {n})")
+        return indices
 
     def _column_spans(
         self, columns: torch.Tensor, first: int, last: int
@@ -663,13 +670,83 @@ class SemanticVoxelMap:
             offsets = (start - counts.cumsum(0) + counts).repeat_interleave(counts)
             positions = torch.arange(len(offsets), device=self.device) + offsets
             owner = torch.arange(len(columns), device=self.device).repeat_interleave(counts)
-            return self._store.order[positions], owner
+            return self._store.order.index_select(0, positions), owner
         index = grid.unravel(self._store.keys)  # integer arithmetic: no world coordinates
         band = ((index[:, 2] >= first) & (index[:, 2] < last)).nonzero().squeeze(1)
         ij = index[band, :2]
-        if cell != size:  # binning voxel centres puts each voxel in exactly one cell
-            ij = ((ij + 0.5) * (size / cell)).floor().long()
+        if cell != size:
+            ij = self._voxel_bins(cell)[ij]
         return self._store.order[band], ij[:, 0] * ny + ij[:, 1]
+
+    def _voxel_bins(self, cell: float) -> torch.Tensor:
+        """int64 ``(max(X, Y),)``: the cell (along one axis) of each voxel index along it.
+
+        Binning voxel centres puts each voxel in exactly one cell. Every cell lookup
+        (the full plan, :meth:`column_cells`, the voxels of given cells) reads this one
+        table, so they all agree on the cell of a voxel. Non-decreasing.
+        """
+        nx, ny, _ = self.grid.shape
+        centres = torch.arange(max(nx, ny), device=self.device) + 0.5
+        return (centres * (self.grid.voxel_size / cell)).floor().long()
+
+    def _cell_columns(
+        self, cells: torch.Tensor, cell: float, ny_cells: int
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The voxel columns binned into each of ``cells`` (flat plan indices).
+
+        Returns ``(columns, owner)``: flat voxel columns ``i * Y + j``, cell by cell,
+        and for each the position in ``cells`` of the cell holding it.
+        """
+        nx, ny, _ = self.grid.shape
+        bins = self._voxel_bins(cell)
+        ci = torch.div(cells, ny_cells, rounding_mode="floor")
+        cj = cells - ci * ny_cells
+        # The bins ascend, so a cell's voxels along each axis are one range [low, high).
+        low_i, high_i = (torch.searchsorted(bins[:nx], ci, right=r) for r in (False, True))
+        low_j, high_j = (torch.searchsorted(bins[:ny], cj, right=r) for r in (False, True))
+        width = high_j - low_j
+        per_cell = (high_i - low_i) * width
+        owner = torch.arange(len(cells), device=self.device).repeat_interleave(per_cell)
+        # Each cell's block of columns, row by row: local position t is (t // width, t % width).
+        # (index_select: a fraction of advanced indexing's overhead on these small tensors.)
+        local = torch.arange(len(owner), device=self.device)
+        local.sub_((per_cell.cumsum(0) - per_cell).index_select(0, owner))
+        width = width.index_select(0, owner)
+        row = torch.div(local, width, rounding_mode="floor")
+        columns = (low_i.index_select(0, owner) + row) * ny + low_j.index_select(0, owner)
+        return columns.add_(local - row * width), owner
+
+    def column_cells(self, columns: TensorLike, *, cell_size: float | None = None) -> torch.Tensor:
+        """The cells of :meth:`top_down`'s plan that hold the given voxel columns.
+
+        E.g. ``column_cells(touched_columns(), cell_size=0.25)``: the only cells whose
+        top-down values the last update may have changed.
+
+        Args:
+            columns: flat voxel column indices ``i * Y + j``.
+            cell_size: keyword-only; the plan's cell edge, metres (default: the voxel size).
+
+        Returns:
+            int64 ``(K,)`` flat plan cells ``i * Y + j`` (of the plan's ``(X, Y)``),
+            ascending and unique.
+
+        Raises:
+            ValueError: for a cell smaller than a voxel, or columns that are not 1D
+                integers in ``[0, X * Y)``.
+
+        Examples:
+            >>> SemanticVoxelMap().column_cells([0, 4, 5, 51200], cell_size=0.25).tolist()
+            [0, 1, 2048]
+        """
+        cell, nx_cells, ny_cells = self._plan_cells(cell_size)
+        columns = self._checked_columns(columns)
+        bins, ny = self._voxel_bins(cell), self.grid.shape[1]
+        # Marking a plan-sized mask gives them ascending and unique without a sort.
+        mark = torch.zeros(nx_cells * ny_cells, dtype=torch.bool, device=self.device)
+        i = torch.div(columns, ny, rounding_mode="floor")
+        j = columns - i * ny
+        mark[bins.index_select(0, i) * ny_cells + bins.index_select(0, j)] = True
+        return mark.nonzero().squeeze(1)
 
     def seen_columns(self, *, columns: TensorLike | None = None) -> torch.Tensor:
         """Bool ``(X, Y)`` at voxel resolution: the columns holding any observed voxel.
@@ -701,7 +778,11 @@ class SemanticVoxelMap:
         return out.view(nx, ny)
 
     def top_down(
-        self, *, cell_size: float | None = None, z_range: tuple[float, float] = (0.025, 2.5)
+        self,
+        *,
+        cell_size: float | None = None,
+        z_range: tuple[float, float] = (0.025, 2.5),
+        cells: TensorLike | None = None,
     ) -> torch.Tensor:
         """Top-down class map: per cell, the max over a height band of each class probability.
 
@@ -709,27 +790,51 @@ class SemanticVoxelMap:
         centres are at z = 0) and below the ceiling of the benchmark rooms (2.6 m).
 
         Args:
-            cell_size: cell edge in metres, ``>= voxel_size`` (default: the voxel size).
-            z_range: ``(low, high)``: voxels whose centre z lies in ``[low, high)``.
+            cell_size: keyword-only; cell edge in metres, ``>= voxel_size``
+                (default: the voxel size).
+            z_range: keyword-only; ``(low, high)``: voxels whose centre z lies in ``[low, high)``.
+            cells: keyword-only; flat cell indices ``i * Y + j`` of the plan to compute
+                instead of the whole plan, e.g. :meth:`column_cells` of
+                :meth:`touched_columns`, to keep a full plan up to date for the cost
+                of the cells a frame changed. Each is the same max over the same
+                voxels as in the full plan, so the values are bit-identical.
 
         Returns:
             float32 ``(C, X, Y)``: ``out[c, i, j]`` covers
             ``x in lower_x + [i, i + 1) * cell_size`` and likewise y (the axis
-            order of voxel indices).
+            order of voxel indices); with ``cells``, ``(C, len(cells))``: the
+            same values of those cells.
 
         Raises:
-            ValueError: for a cell smaller than a voxel or an empty band.
+            ValueError: for a cell smaller than a voxel, an empty band, or
+                ``cells`` that are not 1D integers in ``[0, X * Y)``.
 
         Examples:
             >>> SemanticVoxelMap(num_classes=3).top_down(cell_size=0.25).shape
             torch.Size([3, 64, 64])
+            >>> SemanticVoxelMap(num_classes=3).top_down(cell_size=0.25, cells=[0, 5]).shape
+            torch.Size([3, 2])
         """
         cell, nx, ny = self._plan_cells(cell_size)
-        rows, cells = self._band_cells(cell, ny, z_range)
-        out = torch.zeros(nx * ny, self.num_classes, device=self.device)
-        index = cells[:, None].expand(-1, self.num_classes)
+        if cells is None:
+            rows, owner = self._band_cells(cell, ny, z_range)
+            return self._cell_max(rows, owner, nx * ny).reshape(self.num_classes, nx, ny)
+        cells = self._checked_indices(cells, nx * ny, "cells")
+        columns, column_cell = self._cell_columns(cells, cell, ny)
+        rows, column = self._band_cells(cell, ny, z_range, columns)
+        return self._cell_max(rows, column_cell.index_select(0, column), len(cells))
+
+    def _cell_max(self, rows: torch.Tensor, owner: torch.Tensor, n: int) -> torch.Tensor:
+        """float32 ``(C, n)``: per output cell, the max over its ``rows`` of each class.
+
+        ``owner`` gives each row's output cell. Cells without rows are 0 (the
+        probabilities are >= 0); a max does not depend on the order of its terms,
+        so the full plan and any subset of its cells agree bit for bit.
+        """
+        out = torch.zeros(n, self.num_classes, device=self.device)
+        index = owner[:, None].expand(-1, self.num_classes)
         out.scatter_reduce_(0, index, self._probs_of(rows), "amax", include_self=True)
-        return out.T.reshape(self.num_classes, nx, ny)
+        return out.T
 
     def obstacles(
         self,

@@ -38,6 +38,13 @@ class SemanticMapTransform(Transform):
     and ``(out_key, "unshuffle")``. Planners reach the 3D maps with
     :meth:`voxel_map`.
 
+    The top-down maps are kept, not recomputed: after each frame only the
+    cells holding a voxel column the frame touched
+    (:meth:`~mass_rl.mapping.SemanticVoxelMap.touched_columns`, carving's
+    decayed and deleted voxels included) are recomputed, with
+    ``top_down(cells=...)``, the same max over the same voxels as a full
+    ``top_down``: the output equals it bit for bit.
+
     Args:
         depth_key: keyword-only; planar depth ``(H, W)``, metres.
         intrinsics_key: keyword-only; the 3x3 ``K``.
@@ -121,7 +128,10 @@ class SemanticMapTransform(Transform):
         probe = self._new_map()  # validates the options and gives the output shape
         self._top_down_shape = tuple(self._top_down(probe).shape)
         self._maps: list[list[SemanticVoxelMap]] = []
-        self._outputs: list[dict[str, torch.Tensor]] = []
+        # Per env: each phase's top-down map, kept up to date cell by cell, and the phase
+        # of its last frame (whose map is the "top_down" output).
+        self._plans: list[list[torch.Tensor]] = []
+        self._phases: list[int] = []
 
     # -- access for planners ---------------------------------------------------------------------
     @property
@@ -131,6 +141,9 @@ class SemanticMapTransform(Transform):
 
     def voxel_map(self, env_index: int = 0, phase: int = 0) -> SemanticVoxelMap:
         """The 3D map of one env (flat index into the batch) and phase.
+
+        Read it, do not update it: the transform's top-down outputs follow the
+        map through the updates it makes itself.
 
         Raises:
             IndexError: before the first reset, or for an env or phase out of range.
@@ -143,23 +156,24 @@ class SemanticMapTransform(Transform):
 
     # -- torchrl hooks ---------------------------------------------------------------------------
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
-        frames = next_tensordict.reshape(-1)
-        self._ensure_envs(frames.batch_size[0])
-        for index in range(frames.batch_size[0]):
-            self._fuse(index, frames[index])
+        frames = _frames(next_tensordict)
+        self._ensure_envs(len(frames))
+        for index, frame in enumerate(frames):
+            self._fuse(index, frame)
         return self._write(next_tensordict)
 
     def _reset(
         self, tensordict: TensorDictBase | None, tensordict_reset: TensorDictBase
     ) -> TensorDictBase:
-        frames = tensordict_reset.reshape(-1)
-        n = frames.batch_size[0]
+        frames = _frames(tensordict_reset)
+        n = len(frames)
         self._ensure_envs(n)
         reset = None if tensordict is None else tensordict.get("_reset", None)
         mask = torch.ones(n, dtype=torch.bool) if reset is None else reset.reshape(n, -1).any(-1)
         for index in mask.nonzero().flatten().tolist():
-            for vmap in self._maps[index]:
+            for vmap, plan in zip(self._maps[index], self._plans[index], strict=True):
                 vmap.clear()
+                plan.zero_()  # the top-down map of an empty map
             self._fuse(index, frames[index])
         return self._write(tensordict_reset)
 
@@ -184,8 +198,11 @@ class SemanticMapTransform(Transform):
         """One pair of maps per env; the batch size is fixed once known."""
         if not self._maps:
             self._maps = [[self._new_map() for _ in PHASE_NAMES] for _ in range(n)]
-            empty = torch.zeros(self._top_down_shape)
-            self._outputs = [dict.fromkeys(("top_down", *PHASE_NAMES), empty) for _ in range(n)]
+            # One tensor per env and phase: each is updated in place.
+            self._plans = [
+                [torch.zeros(self._top_down_shape) for _ in PHASE_NAMES] for _ in range(n)
+            ]
+            self._phases = [0] * n
         elif len(self._maps) != n:
             raise ValueError(
                 f"this SemanticMapTransform holds maps for {len(self._maps)} envs, got a batch "
@@ -205,8 +222,12 @@ class SemanticMapTransform(Transform):
             class_probs=get["class_probs"],
             rgb=get["rgb"],
         )
-        self._outputs[index][PHASE_NAMES[phase]] = self._top_down(vmap)
-        self._outputs[index]["top_down"] = self._outputs[index][PHASE_NAMES[phase]]
+        # Only the cells of the columns this frame touched can have changed (touched_columns
+        # covers carving's decays and deletions too): recompute those, keep the rest.
+        cells = vmap.column_cells(vmap.touched_columns(), cell_size=self.cell_size)
+        plan = self._plans[index][phase].view(vmap.num_classes, -1)
+        plan[:, cells] = vmap.top_down(cell_size=self.cell_size, z_range=self.z_range, cells=cells)
+        self._phases[index] = phase
 
     def _phase_of(self, frame: TensorDictBase) -> int:
         key = self._inputs["phase"]
@@ -216,13 +237,19 @@ class SemanticMapTransform(Transform):
         return phase
 
     def _top_down(self, vmap: SemanticVoxelMap) -> torch.Tensor:
+        """The full top-down map of ``vmap`` (what the kept maps equal)."""
         return vmap.top_down(cell_size=self.cell_size, z_range=self.z_range)
 
     def _write(self, tensordict: TensorDictBase) -> TensorDictBase:
         batch = tensordict.batch_size
         for key in self.out_keys:
             name = key[-1]
-            stacked = torch.stack([out[name] for out in self._outputs])
+            if name == "top_down":  # each env's current phase
+                plans = [p[phase] for p, phase in zip(self._plans, self._phases, strict=True)]
+            else:
+                plans = [p[PHASE_NAMES.index(name)] for p in self._plans]
+            # stack copies: the outputs keep their values when the kept maps change.
+            stacked = torch.stack(plans)
             tensordict.set(key, stacked.reshape(*batch, *self._top_down_shape))
         return tensordict
 
@@ -245,6 +272,18 @@ def ground_truth_map_transform(**options) -> SemanticMapTransform:
         ('map', 'top_down')
     """
     return SemanticMapTransform(class_index_key=("privileged", "semantic"), **options)
+
+
+def _frames(tensordict: TensorDictBase) -> Sequence[TensorDictBase]:
+    """Each env's frame, in the flat batch order; an unbatched tensordict is its own frame.
+
+    (Not reshaped then: reshaping and indexing a simulator step's tensordict costs about
+    0.3 ms, 1-2% of the step.)
+    """
+    if tensordict.batch_dims == 0:
+        return [tensordict]
+    flat = tensordict.reshape(-1)
+    return [flat[index] for index in range(flat.batch_size[0])]
 
 
 def _as_tuple(key: NestedKey | Sequence[str]) -> tuple[str, ...]:

@@ -772,7 +772,7 @@ def test_simulator_walkthrough_is_compact_and_puts_the_floor_at_zero():
 
 
 # -- incremental queries: touched columns and per-column obstacles -----------------------------
-def _random_run(seed: int, carve: bool, frames: int = 10):
+def _random_run(seed: int, carve: bool, frames: int = 10, grid: VoxelGrid | None = None):
     """A map fused frame by frame from jittered views of random boxes; one box goes halfway.
 
     Yields the map after each frame, with its voxels' keys, counts and occupancy before it.
@@ -783,7 +783,7 @@ def _random_run(seed: int, carve: bool, frames: int = 10):
     for _ in range(4):
         lo = rng.uniform([0.8, -1.5, 0.0], [2.5, 1.0, 0.8])
         boxes.append((tuple(lo.tolist()), tuple((lo + rng.uniform(0.1, 0.6, 3)).tolist()), BOX))
-    vmap = SemanticVoxelMap(num_classes=C, carve_free_space=carve)
+    vmap = SemanticVoxelMap(num_classes=C, carve_free_space=carve, grid=grid)
     for step in range(frames):
         jitter = torch.tensor(rng.uniform(-0.05, 0.05, 5), dtype=torch.float32)
         pose = SIDE_POSE + jitter * torch.tensor([1.0, 1.0, 1.0, 2.0, 2.0])
@@ -865,3 +865,68 @@ class TestIncrementalQueries:
                 vmap.obstacles(columns=bad)
             with pytest.raises(ValueError, match="columns"):
                 vmap.seen_columns(columns=bad)
+
+
+# -- incremental top-down: cells of the touched columns ----------------------------------------
+class TestIncrementalTopDown:
+    @pytest.mark.parametrize("carve", [False, True])
+    @pytest.mark.parametrize(("cell_size", "z_range"), [(0.25, (0.025, 2.5)), (0.12, (0.2, 1.0))])
+    def test_plan_kept_from_touched_cells_equals_the_full_top_down(self, carve, cell_size, z_range):
+        """Bit for bit, every frame; 0.12 m cells hold 2 or 3 voxels a side (uneven bins)."""
+        for seed in range(2):
+            plan, recomputed = None, 0
+            for vmap, _ in _random_run(seed, carve):
+                if plan is None:
+                    plan = torch.zeros_like(vmap.top_down(cell_size=cell_size, z_range=z_range))
+                cells = vmap.column_cells(vmap.touched_columns(), cell_size=cell_size)
+                part = vmap.top_down(cell_size=cell_size, z_range=z_range, cells=cells)
+                assert part.shape == (C, len(cells)) and part.dtype == torch.float32
+                plan.view(C, -1)[:, cells] = part
+                full = vmap.top_down(cell_size=cell_size, z_range=z_range)
+                assert torch.equal(plan, full)
+                recomputed += len(cells)
+            assert full.amax() > 0 and 0 < recomputed < 10 * full[0].numel()
+
+    def test_plan_cells_without_voxel_columns(self):
+        """34 voxels a side in 0.12 m cells: 15 cells, the last of them holding no column."""
+        grid = VoxelGrid(lower=(0.8, -0.8, -0.125), shape=(34, 34, 64))
+        plan = torch.zeros(C, 15 * 15)
+        for vmap, _ in _random_run(0, carve=True, grid=grid):
+            cells = vmap.column_cells(vmap.touched_columns(), cell_size=0.12)
+            plan[:, cells] = vmap.top_down(cell_size=0.12, z_range=(0.0, 1.0), cells=cells)
+            full = vmap.top_down(cell_size=0.12, z_range=(0.0, 1.0))
+            assert full.shape == (C, 15, 15) and torch.equal(plan.view(C, 15, 15), full)
+        assert full.amax() > 0
+        every = torch.arange(15 * 15)
+        assert torch.equal(
+            vmap.top_down(cell_size=0.12, cells=every).view(C, 15, 15),
+            vmap.top_down(cell_size=0.12),
+        )
+
+    def test_column_cells_are_the_cells_holding_the_columns(self):
+        vmap = SemanticVoxelMap(num_classes=C)
+        i, j = torch.tensor([0, 4, 5, 160, 319, 4]), torch.tensor([0, 4, 0, 7, 319, 4])
+        cells = vmap.column_cells(i * 320 + j, cell_size=0.25)  # 5 voxels a cell side
+        assert cells.tolist() == sorted(set((i // 5 * 64 + j // 5).tolist()))
+        assert vmap.column_cells(i * 320 + j).tolist() == sorted(set((i * 320 + j).tolist()))
+        assert vmap.column_cells(torch.arange(0), cell_size=0.25).shape == (0,)
+        with pytest.raises(ValueError, match="columns"):
+            vmap.column_cells([320 * 320], cell_size=0.25)
+
+    def test_any_cells_in_any_order(self):
+        vmap, _ = list(_random_run(0, carve=True))[-1]
+        full = vmap.top_down(cell_size=0.25).view(C, -1)
+        g = torch.Generator().manual_seed(0)
+        cells = torch.cat([torch.randperm(64 * 64, generator=g)[:300], torch.tensor([5, 5, 0])])
+        assert torch.equal(vmap.top_down(cell_size=0.25, cells=cells), full[:, cells])
+        assert torch.equal(vmap.top_down(cell_size=0.25, cells=torch.arange(64 * 64)), full)
+        assert vmap.top_down(cell_size=0.25, cells=torch.arange(0)).shape == (C, 0)
+        fine = vmap.top_down().view(C, -1)
+        some = fine.amax(0).nonzero().squeeze(1)[::7]
+        assert torch.equal(vmap.top_down(cells=some.numpy()), fine[:, some])
+
+    def test_bad_cells_are_refused(self):
+        vmap = SemanticVoxelMap(num_classes=C)
+        for bad in ([64 * 64], [-1], [[0, 1]], [0.5], [True]):
+            with pytest.raises(ValueError, match="cells"):
+                vmap.top_down(cell_size=0.25, cells=bad)

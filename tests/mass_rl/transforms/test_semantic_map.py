@@ -14,7 +14,7 @@ from torchrl.envs.utils import check_env_specs
 
 from envs import ACTIONS, CLASS_INDEX, RearrangeEnv, TaskKey
 from mass_rl.mapping import VoxelGrid
-from mass_rl.transforms import SemanticMapTransform, ground_truth_map_transform
+from mass_rl.transforms import PHASE_NAMES, SemanticMapTransform, ground_truth_map_transform
 
 RES = 24
 KEYS = [TaskKey("val", "kitchen", 0, 20, e) for e in range(3)]
@@ -238,3 +238,63 @@ class TestBadInput:
         batch = TensorDict({"depth": torch.zeros(3, RES, RES)}, batch_size=(3,))
         with pytest.raises(ValueError, match="holds maps for 1 envs"):
             mapped.transform._call(batch)
+
+
+# -- the kept top-down maps: only touched cells are recomputed, the result is the full map ------
+WALK = ["rotate_left", "move_ahead", "look_down", "move_ahead", "rotate_right", "done"]
+UNSHUFFLE = ["rotate_right", "move_ahead", "look_up", "move_left"]
+
+
+def assert_full_top_downs(env, td, index: int = 0):
+    """Each phase's output of env ``index`` equals a full ``top_down`` of its map, bit for bit."""
+    transform = env.transform
+    out = td["map"] if td.batch_dims == 0 else td["map"][index]
+    for phase, name in enumerate(PHASE_NAMES):
+        vmap = transform.voxel_map(index, phase)
+        full = vmap.top_down(cell_size=transform.cell_size, z_range=transform.z_range)
+        assert torch.equal(out[name], full), name
+    phase = int(td["phase"].reshape(-1)[index])
+    assert torch.equal(out["top_down"], out[PHASE_NAMES[phase]])
+
+
+@pytest.mark.parametrize("carve", [False, True])
+def test_kept_top_down_equals_the_full_one_every_step(carve):
+    env = TransformedEnv(
+        RearrangeEnv(split="val", width=48, height=48, privileged=True),
+        ground_truth_map_transform(both_phases=True, map_options={"carve_free_space": carve}),
+    )
+    deleted = 0
+    try:
+        for _ in range(2):  # the second reset clears maps that hold voxels
+            td = env.reset()
+            assert_full_top_downs(env, td)
+            assert td["map", "unshuffle"].max() == 0
+            for action in WALK + UNSHUFFLE:
+                before = {m: m.keys for m in (env.transform.voxel_map(0, p) for p in (0, 1))}
+                td = act(env, td, ACTIONS.index(action))
+                assert_full_top_downs(env, td)
+                deleted += sum(int((~torch.isin(k, m.keys)).sum()) for m, k in before.items())
+            assert td["phase"].item() == 1
+            assert td["map", "walkthrough"].max() > 0 and td["map", "unshuffle"].max() > 0
+    finally:
+        env.close()
+    assert (deleted > 0) == carve, "carving deleted voxels, and their cells were recomputed"
+
+
+def test_kept_top_down_after_a_partial_reset():
+    env = TransformedEnv(SerialEnv(2, make_env), ground_truth_map_transform(both_phases=True))
+    try:
+        td = env.reset()
+        for action in ["rotate_left", "move_ahead", "done", "rotate_left"]:
+            td = act(env, td, ACTIONS.index(action))
+        td["_reset"] = torch.tensor([[True], [False]])
+        td = env.reset(td)
+        for action in ["rotate_left", "move_ahead"]:
+            for index in range(2):
+                assert_full_top_downs(env, td, index)
+            td = act(env, td, ACTIONS.index(action))
+        assert td["phase"].flatten().tolist() == [0, 1]
+        for index in range(2):
+            assert_full_top_downs(env, td, index)
+    finally:
+        env.close()
