@@ -114,7 +114,7 @@ class SemanticSearchEnv(EnvBase):
         self.seed_base = int(seed)
         self._episodes = 0
         if segmenter is None:
-            env_options["privileged"] = True
+            env_options = _with_ground_truth(env_options)
             self.map_transform = ground_truth_map_transform(
                 cell_size=SEARCH_CELL_SIZE, map_options=map_options
             )
@@ -278,6 +278,11 @@ class SemanticSearchEnv(EnvBase):
     def _oracle_changed_seen(self) -> tuple[int, int]:
         """Ground truth for the reward only: changed objects each phase has seen."""
         return self.low.base_env.sim.changed_seen()
+
+
+def _with_ground_truth(env_options: dict[str, Any]) -> dict[str, Any]:
+    """The low-level env's options with ground truth on (the map's GT segmentation reads it)."""
+    return {**env_options, "privileged": True}
 
 
 def masked_search_env(**options) -> TransformedEnv:

@@ -113,7 +113,7 @@ def search_observation(
         ...     torch.zeros(3, 64, 64), traversability=trav,
         ...     pose=LatticePose((0, 0), 0, 1, True), reachable=trav.free,
         ...     phase=1, goals_left=5, goals_per_phase=5)
-        >>> obs.shape, obs[3, 32, 32].item(), obs[3, 33, 32].item(), obs[6, 0, 0].item()
+        >>> obs.shape, obs[3, 32, 32].item(), round(obs[3, 33, 32].item(), 6), obs[6, 0, 0].item()
         (torch.Size([8, 64, 64]), 1.0, 0.6, 1.0)
     """
     cells = TopDownCells() if cells is None else cells

@@ -12,6 +12,7 @@ from scipy.spatial.transform import Rotation
 from envs.metrics import (
     METRIC_NAMES,
     PoseComparison,
+    changed_seen_metrics,
     compare_poses,
     iou_box_3d,
     misplaced_names,
@@ -454,6 +455,16 @@ def test_metric_names_are_every_reported_metric_once():
     reported = [
         *rearrangement_metrics([a], [a], [a]),
         *walkthrough_metrics(seen=set(), scored={"a"}, visited_cells=1, reachable_cells=1),
+        *changed_seen_metrics([set(), set()], changed={"a"}),
     ]
     assert sorted(METRIC_NAMES) == sorted(reported)
+
+
+def test_changed_seen_metrics_count_each_phase_apart():
+    m = changed_seen_metrics([{"mug", "bed"}, {"book", "mug"}], changed=("mug", "book", "door"))
+    assert m == {
+        "prop_changed_seen_walkthrough": 1 / 3,
+        "prop_changed_seen_unshuffle": 2 / 3,
+    }
+    assert changed_seen_metrics([set(), set()], changed=())["prop_changed_seen_unshuffle"] == 1.0
     assert len(set(METRIC_NAMES)) == len(METRIC_NAMES)
