@@ -168,6 +168,11 @@ class MassAgent:
         self._request: GoalRequest | None = None
 
     @property
+    def phase(self) -> int:
+        """The phase of the last observation (0 walkthrough, 1 unshuffle)."""
+        return self._phase
+
+    @property
     def maps(self) -> list[SemanticVoxelMap]:
         """The walkthrough's and the unshuffle's maps (the agent's own, or ``maps``')."""
         if self.map_source is None:
@@ -199,7 +204,8 @@ class MassAgent:
 
         Each time the plan needs navigation goals, ``search.next_goals`` is
         asked; with ``pause_at_goals`` the :class:`GoalRequest` is returned
-        instead, and the next call asks ``search`` and goes on. This is how a
+        instead (while the phase has goals left in ``search.budget``), and
+        the next call asks ``search`` and goes on. This is how a
         high-level env (:class:`~mass_rl.search.SemanticSearchEnv`) hands each
         goal to an outside policy: set the goal on the search policy, then
         call again.
@@ -213,7 +219,7 @@ class MassAgent:
             step = self._plan.send(self._obs) if self._started else next(self._plan)
         self._started, self._request = True, None
         while isinstance(step, GoalRequest):
-            if pause_at_goals:
+            if pause_at_goals and self.search.budget.remaining(step.phase):
                 self._request = step
                 return step
             step = self._plan.send(self._next_goals(step))

@@ -1,4 +1,4 @@
-"""Semantic search's interface and baselines: where the agent goes next while it explores.
+"""Semantic search: where the agent goes next while it explores, learned or not.
 
 A :class:`SearchPolicy` turns the current phase's map, the traversability
 and the agent's pose into the next navigation goals (cells or viewpoints,
@@ -11,6 +11,16 @@ Baselines: :class:`RandomSearchPolicy` (uniform over reachable cells),
 :class:`TopDownCells` maps cells of ``SemanticVoxelMap.top_down`` (and draws
 from a categorical over them, as the learned policy, paper Eq. 2, outputs)
 to lattice cells. :func:`make_search_policy` builds a policy by name.
+
+The learned search (paper, Section 3, Eq. 2): :func:`search_observation`
+(what a search policy sees), :class:`SemanticSearchPolicy` (the CNN, one
+logit per cell), :class:`LearnedSearchPolicy` (it behind the interface),
+:func:`oracle_expert_distribution` (the privileged imitation target),
+:mod:`~mass_rl.search.dataset` and :mod:`~mass_rl.search.imitation`
+(``train.py algo=bc``). :class:`SemanticSearchEnv` is the search as a
+high-level torchrl action space (:func:`masked_search_env` behind
+``ActionMask``), its goals handed to ``MassAgent`` by
+:class:`ExternalSearchPolicy`.
 
 Examples:
     >>> from mass_rl.navigation import LatticePose, Traversability
@@ -27,7 +37,9 @@ Examples:
 from __future__ import annotations
 
 from mass_rl.search.budget import PHASES, SearchBudget
+from mass_rl.search.env import SemanticSearchEnv, masked_search_env
 from mass_rl.search.exploration import FrontierSearchPolicy, RandomSearchPolicy
+from mass_rl.search.external import ExternalSearchPolicy
 from mass_rl.search.learned import LearnedSearchPolicy
 from mass_rl.search.network import (
     SemanticSearchPolicy,
@@ -48,6 +60,7 @@ from mass_rl.search.top_down import TopDownCells
 
 __all__ = [
     "EXPERT_SIGMA",
+    "ExternalSearchPolicy",
     "PHASES",
     "SEARCH_CELL_SIZE",
     "SEARCH_PLANES",
@@ -60,11 +73,13 @@ __all__ = [
     "SearchBudget",
     "SearchContext",
     "SearchPolicy",
+    "SemanticSearchEnv",
     "SemanticSearchPolicy",
     "TopDownCells",
     "context_observation",
     "load_search_checkpoint",
     "make_search_policy",
+    "masked_search_env",
     "masked_log_probs",
     "oracle_expert_distribution",
     "save_search_checkpoint",

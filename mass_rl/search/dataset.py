@@ -26,8 +26,8 @@ import json
 import multiprocessing
 import os
 import shutil
-from collections.abc import Mapping, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Generator, Mapping, Sequence
+from concurrent.futures import Future, ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -295,44 +295,46 @@ def collect_dataset(
     """
     root.mkdir(parents=True, exist_ok=True)
     _check_same_config(root / "config.json", config)
-    order = config.task_order()
     chosen: list[int] = []
     total = 0
     bar = tqdm(total=maps, desc="collect maps", unit="map", disable=not progress)
     context = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=max(1, workers), mp_context=context) as pool:
-        pending: dict[int, Any] = {}
-        next_index = 0
-        while total < maps:
-            while len(pending) < 2 * max(1, workers) and next_index < len(order):
-                if _read_meta(root, next_index) is None:
-                    pending[next_index] = pool.submit(
-                        _collect_to_disk, config, next_index, str(root)
-                    )
-                else:
-                    pending[next_index] = None
-                next_index += 1
-            index = len(chosen)
-            if index not in pending:
+        episodes = _episodes_in_order(pool, config, root, ahead=2 * max(1, workers))
+        while total < maps and budget.remaining >= config.max_episode_steps:
+            meta = next(episodes, None)
+            if meta is None:
                 raise ValueError(
-                    f"the {config.split!r} split has {len(order)} tasks, too few for {maps} maps"
+                    f"the {config.split!r} split has {len(chosen)} tasks, too few for {maps} maps"
                 )
-            if budget.remaining < config.max_episode_steps:
-                break
-            future = pending.pop(index)
-            if future is not None:
-                future.result()
-            meta = _read_meta(root, index)
             budget.spend(meta["sim_steps"])
-            chosen.append(index)
+            chosen.append(meta["index"])
             total += meta["samples"]
             bar.update(meta["samples"])
             bar.set_postfix(episodes=len(chosen), sim_steps=budget.used)
-        for future in pending.values():
-            if future is not None:
-                future.cancel()
+        episodes.close()  # cancels the episodes submitted ahead
     bar.close()
     return chosen
+
+
+def _episodes_in_order(
+    pool: ProcessPoolExecutor, config: CollectionConfig, root: Path, *, ahead: int
+) -> Generator[dict, None, None]:
+    """Each episode's meta in task order, from disk or collected, ``ahead`` of them in flight."""
+    pending: dict[int, Future | None] = {}
+    order = range(len(config.task_order()))
+    try:
+        for index in order:
+            for later in order[index : index + ahead]:
+                if later not in pending and _read_meta(root, later) is None:
+                    pending[later] = pool.submit(_collect_to_disk, config, later, str(root))
+            future = pending.pop(index, None)
+            if future is not None:
+                future.result()
+            yield _read_meta(root, index)
+    finally:
+        for future in pending.values():
+            future.cancel()
 
 
 def load_dataset(root: Path, episodes: Sequence[int], scratch: Path) -> TensorDictReplayBuffer:

@@ -220,9 +220,9 @@ class SemanticSearchEnv(EnvBase):
         while True:
             decision = self.agent.decide(pause_at_goals=True)
             if isinstance(decision, GoalRequest):
-                if self.search.budget.remaining(decision.phase) and self._reachable().any():
+                if self._reachable().any():
                     return steps, False
-                continue  # nothing to choose: the agent ends the phase's exploration itself
+                continue  # nowhere to go: the agent ends the phase's exploration itself
             if self.budget is not None:
                 self.budget.spend(1)
             step = self._low.empty()
@@ -236,7 +236,7 @@ class SemanticSearchEnv(EnvBase):
     def _context(self):
         agent = self.agent
         pose = LatticePose.from_pose(self._low["pose"], agent.traversability.lattice)
-        phase = agent._phase
+        phase = agent.phase
         return self.search.context(agent.maps[phase], agent.traversability, pose, phase)
 
     def _reachable(self) -> torch.Tensor:

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from envs import RearrangeSim, split_tasks
+from envs.sim.actions import action_index
 from mass_rl.agent import PICKUPABLE, MassAgent
 from mass_rl.evaluation.ground_truth import ground_truth_changes, ground_truth_openables
 from mass_rl.evaluation.runner import run_episode
@@ -93,3 +94,37 @@ def test_bad_arguments_are_refused():
         MassAgent(segmenter=GroundTruthSegmenter(), search="frontier")
     with pytest.raises(ValueError, match="explore_steps"):
         MassAgent(segmenter=GroundTruthSegmenter(), search=search, explore_steps=(10,))
+    with pytest.raises(ValueError, match="max_goal_steps"):
+        MassAgent(segmenter=GroundTruthSegmenter(), search=search, max_goal_steps=0)
+    with pytest.raises(TypeError, match="maps"):
+        MassAgent(segmenter=None, search=search, maps="not callable")
+
+
+def test_max_goal_steps_bounds_each_goal_and_goal_requests_pause():
+    """Each goal gets at most K moves and 3 turns; with pause_at_goals, requests come out."""
+    from mass_rl.agent import GoalRequest
+    from mass_rl.search import ExternalSearchPolicy
+
+    search = ExternalSearchPolicy(goals_per_phase=3)
+    agent = MassAgent(segmenter=GroundTruthSegmenter(), search=search, max_goal_steps=2)
+    sim = RearrangeSim(width=48, height=48, privileged=True)
+    try:
+        obs = sim.reset(split_tasks("val")[0].make())
+        agent.reset(obs)
+        agent.observe(obs)
+        steps_per_goal = []
+        while agent.phase == 0:
+            decision = agent.decide(pause_at_goals=True)
+            if isinstance(decision, GoalRequest):
+                assert decision.phase == 0 and search.budget.remaining(0) > 0
+                search.set_goal((63, 63))  # a far corner: never reached in 2 moves
+                steps_per_goal.append(0)
+                continue
+            steps_per_goal[-1] += 1
+            obs, _, _, _ = sim.step(action_index(decision))
+            agent.observe(obs)
+    finally:
+        sim.close()
+    assert len(steps_per_goal) == 3, "three goals, then done"
+    assert all(steps <= 2 + 3 for steps in steps_per_goal[:-1])
+    assert steps_per_goal[-1] <= 2 + 3 + 1, "the last goal's look-around, then done"

@@ -121,3 +121,29 @@ def test_smoke_training_loss_falls_and_resumes(tmp_path):
     net2, _ = load_search_checkpoint(tmp_path / "search.pt")
     for p, q in zip(net.parameters(), net2.parameters(), strict=True):
         assert torch.equal(p, q)
+
+
+def test_a_dagger_round_collects_with_the_learned_policy(tmp_path):
+    config = CollectionConfig(
+        width=48,
+        height=48,
+        explore_steps=(30, 30),
+        goals_per_phase=2,
+        weights={"learned": 1.0},
+        policy="checkpoints/search.pt",
+    )
+    episodes = collect_dataset(
+        config, tmp_path / "eps", maps=2, budget=SimStepBudget(10**5), progress=False
+    )
+    data = _samples(tmp_path / "eps", episodes)
+    assert len(data) >= 2 and data["behaviour"].eq(0).all(), "every goal chosen by 'learned'"
+
+
+@pytest.mark.parametrize(
+    ("behaviour", "match"),
+    [({"greedy": 1.0}, "algo.behaviour"), ({"learned": 1.0}, "behaviour_checkpoint")],
+)
+def test_bad_behaviour_is_refused_before_any_work(tmp_path, behaviour, match):
+    with pytest.raises(ValueError, match=match):
+        train_bc(_smoke_cfg(behaviour=behaviour), tmp_path, budget=SimStepBudget(10))
+    assert not (tmp_path / "dataset").exists()
