@@ -7,6 +7,7 @@ import pytest
 from mass_rl.search import (
     SEARCH_POLICIES,
     FrontierSearchPolicy,
+    LearnedSearchPolicy,
     OracleSearchPolicy,
     RandomSearchPolicy,
     SearchPolicy,
@@ -34,9 +35,19 @@ def test_options_reach_the_policy():
 
 
 def test_an_unknown_name_lists_the_valid_ones():
-    with pytest.raises(ValueError, match="'learned'; valid names: frontier, oracle, random"):
+    with pytest.raises(
+        ValueError, match="'learnt'; valid names: frontier, learned, oracle, random"
+    ):
+        make_search_policy("learnt")
+    assert sorted(SEARCH_POLICIES) == ["frontier", "learned", "oracle", "random"]
+
+
+def test_learned_needs_its_checkpoint_or_net():
+    with pytest.raises(ValueError, match="exactly one of checkpoint= and net="):
         make_search_policy("learned")
-    assert sorted(SEARCH_POLICIES) == ["frontier", "oracle", "random"]
+    assert type(make_search_policy("learned", checkpoint="checkpoints/search.pt")) is (
+        LearnedSearchPolicy
+    )
 
 
 def test_an_unknown_option_is_a_type_error():
