@@ -23,7 +23,7 @@ from envs.metrics import METRIC_NAMES
 from envs.sim.actions import ACTIONS
 from envs.sim.core import ObservationField
 
-__all__ = ["RearrangeEnv"]
+__all__ = ["RearrangeEnv", "checked_action"]
 
 
 class RearrangeEnv(EnvBase):
@@ -150,15 +150,36 @@ def _tensors(obs: Mapping, fields: Mapping) -> dict:
 
 def _action_index(action: torch.Tensor | None) -> int:
     """The action as an index into ``envs.ACTIONS``, or a clear error."""
-    n = len(ACTIONS)
+    return checked_action(action, len(ACTIONS), valid="valid indices name envs.ACTIONS")
+
+
+def checked_action(action: torch.Tensor | None, n: int, *, valid: str) -> int:
+    """A discrete action tensor as an index in ``[0, n)``, or an error that says what is valid.
+
+    Args:
+        action: the input tensordict's ``"action"`` entry (one integer element).
+        n: the number of actions.
+        valid: keyword-only; what the indices mean, for the error messages.
+
+    Returns:
+        The index.
+
+    Raises:
+        KeyError: for no action.
+        ValueError: for a float, bool or many-element tensor, or an index out of range.
+
+    Examples:
+        >>> checked_action(torch.tensor(3), 4, valid="cells")
+        3
+    """
     if action is None:
         raise KeyError('the input tensordict has no "action" entry')
     if action.is_floating_point() or action.dtype == torch.bool or action.numel() != 1:
         raise ValueError(
-            f"the action must be one integer index in [0, {n}) (see envs.ACTIONS); got a "
+            f"the action must be one integer index in [0, {n}) ({valid}); got a "
             f"{action.dtype} tensor of shape {tuple(action.shape)}"
         )
     index = int(action.reshape(()))
     if not 0 <= index < n:
-        raise ValueError(f"action {index} is outside [0, {n}); valid indices name envs.ACTIONS")
+        raise ValueError(f"action {index} is outside [0, {n}); {valid}")
     return index

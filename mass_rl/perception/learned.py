@@ -11,7 +11,13 @@ from envs.classes import CLASSES
 from mass_rl.perception.model import SegmentationNet, fold_batch_norms, pixel_heights
 from mass_rl.perception.segmenters import Segmentation, Segmenter
 
-__all__ = ["CheckpointError", "LearnedSegmenter", "load_checkpoint", "save_checkpoint"]
+__all__ = [
+    "CheckpointError",
+    "LearnedSegmenter",
+    "load_checkpoint",
+    "read_checkpoint",
+    "save_checkpoint",
+]
 
 FORMAT = "mass-rl-segmentation-v2"  # v2: half-resolution logits, head_width
 
@@ -52,14 +58,7 @@ def load_checkpoint(path: Path | str) -> tuple[SegmentationNet, dict[str, Any]]:
             other than ``envs.CLASSES``.
     """
     path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no segmentation checkpoint at {path}")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # torch raises several types for a damaged file
-        raise CheckpointError(f"{path} is not a readable checkpoint: {error}") from error
-    if not isinstance(data, dict) or data.get("format") != FORMAT:
-        raise CheckpointError(f"{path} is not a {FORMAT} checkpoint")
+    data = read_checkpoint(path, checkpoint_format=FORMAT, what="segmentation")
     if data["classes"] != list(CLASSES):
         raise CheckpointError(
             f"{path} was trained for another class table ({len(data['classes'])} classes); "
@@ -69,6 +68,33 @@ def load_checkpoint(path: Path | str) -> tuple[SegmentationNet, dict[str, Any]]:
     net.load_state_dict(data["state_dict"])
     extra = {k: v for k, v in data.items() if k not in ("state_dict", "format")}
     return net.eval(), extra
+
+
+def read_checkpoint(path: Path, *, checkpoint_format: str, what: str) -> dict[str, Any]:
+    """A checkpoint file's dict, loaded with ``weights_only=True`` and its format checked.
+
+    Args:
+        path: the file.
+        checkpoint_format: keyword-only; the ``"format"`` field it must carry.
+        what: keyword-only; what it holds, for the messages (e.g. ``"segmentation"``).
+
+    Returns:
+        The loaded dict.
+
+    Raises:
+        FileNotFoundError: when ``path`` does not exist.
+        CheckpointError: for an unreadable file (with torch's reason) or another format.
+    """
+    if not path.is_file():
+        raise FileNotFoundError(f"no {what} checkpoint at {path}")
+    try:
+        data = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # torch raises several types for a damaged file
+        reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
+        raise CheckpointError(f"{path} is not a readable checkpoint: {reason}") from error
+    if not isinstance(data, dict) or data.get("format") != checkpoint_format:
+        raise CheckpointError(f"{path} is not a {checkpoint_format} checkpoint")
+    return data
 
 
 class LearnedSegmenter(Segmenter):

@@ -36,6 +36,7 @@ from torchrl.envs import ActionMask, Compose, EnvBase, TransformedEnv
 from envs.classes import CLASSES
 from envs.metrics import METRIC_NAMES
 from envs.sim.actions import action_index
+from envs.torchrl_env import checked_action
 from mass_rl.budget import SimStepBudget
 from mass_rl.navigation import LatticePose
 from mass_rl.perception import SegmentationTransform, Segmenter
@@ -263,16 +264,7 @@ class SemanticSearchEnv(EnvBase):
 
     def _cell_of(self, action: torch.Tensor | None) -> tuple[int, int]:
         n = self.action_spec.space.n
-        if action is None:
-            raise KeyError('the input tensordict has no "action" entry')
-        if action.is_floating_point() or action.dtype == torch.bool or action.numel() != 1:
-            raise ValueError(
-                f"the action must be one integer cell index in [0, {n}); got a {action.dtype}"
-                f" tensor of shape {tuple(action.shape)}"
-            )
-        index = int(action.reshape(()))
-        if not 0 <= index < n:
-            raise ValueError(f"action {index} is outside [0, {n}): a flat top-down cell i * Y + j")
+        index = checked_action(action, n, valid="a flat top-down cell index i * Y + j")
         return divmod(index, self.cells.shape[1])
 
     def _oracle_changed_seen(self) -> tuple[int, int]:

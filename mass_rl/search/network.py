@@ -18,7 +18,7 @@ import torch
 from torch import nn
 
 from envs.classes import CLASSES
-from mass_rl.perception.learned import CheckpointError
+from mass_rl.perception.learned import CheckpointError, read_checkpoint
 from mass_rl.search.observation import SEARCH_PLANES
 
 __all__ = [
@@ -149,18 +149,7 @@ def load_search_checkpoint(path: Path | str) -> tuple[SemanticSearchPolicy, dict
         CheckpointError: for an unreadable file, another format, another class
             table, or weights that do not fit the stored architecture.
     """
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"no search checkpoint at {path}")
-    try:
-        data = torch.load(path, map_location="cpu", weights_only=True)
-    except Exception as error:  # torch raises several types for a damaged file
-        reason = str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__
-        raise CheckpointError(f"{path} is not a readable checkpoint: {reason}") from error
-    if not isinstance(data, dict) or data.get("format") != SEARCH_FORMAT:
-        raise CheckpointError(
-            f"{path} is not a {SEARCH_FORMAT} checkpoint (train.py algo=bc writes them)"
-        )
+    data = read_checkpoint(Path(path), checkpoint_format=SEARCH_FORMAT, what="search")
     if data.get("classes") != list(CLASSES):
         raise CheckpointError(
             f"{path} was trained for another class table; retrain with train.py algo=bc"

@@ -85,7 +85,7 @@ def test_bad_action_is_refused_clearly():
         td = env.reset()
         with pytest.raises(ValueError, match="outside"):
             env.step(td.set("action", torch.tensor(64 * 64)))
-        with pytest.raises(ValueError, match="integer cell index"):
+        with pytest.raises(ValueError, match="one integer index"):
             env.step(td.set("action", torch.tensor(1.5)))
     finally:
         env.close()
