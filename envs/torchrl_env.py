@@ -23,7 +23,7 @@ from envs.metrics import METRIC_NAMES
 from envs.sim.actions import ACTIONS
 from envs.sim.core import ObservationField
 
-__all__ = ["RearrangeEnv", "checked_action"]
+__all__ = ["RearrangeEnv", "checked_action", "episode_done_spec"]
 
 
 class RearrangeEnv(EnvBase):
@@ -71,12 +71,7 @@ class RearrangeEnv(EnvBase):
         )
         self.action_spec = Categorical(len(ACTIONS), shape=(), dtype=torch.int64)
         self.reward_spec = Unbounded((1,))
-        self.full_done_spec = Composite(
-            done=Categorical(2, (1,), dtype=torch.bool),
-            terminated=Categorical(2, (1,), dtype=torch.bool),
-            truncated=Categorical(2, (1,), dtype=torch.bool),
-            shape=(),
-        )
+        self.full_done_spec = episode_done_spec()
         self._no_metrics = {name: 0.0 for name in METRIC_NAMES}
 
     @property
@@ -116,6 +111,12 @@ class RearrangeEnv(EnvBase):
         if "sim" in self.__dict__:
             self.sim.close()
         super().close(raise_if_closed=raise_if_closed)
+
+
+def episode_done_spec() -> Composite:
+    """The ``done``, ``terminated`` and ``truncated`` flags of one episode, ``(1,)`` each."""
+    flag = Categorical(2, (1,), dtype=torch.bool)
+    return Composite(done=flag, terminated=flag.clone(), truncated=flag.clone(), shape=())
 
 
 def _specs(fields: Mapping) -> dict[str, TensorSpec | Composite]:

@@ -36,7 +36,7 @@ from torchrl.envs import ActionMask, Compose, EnvBase, TransformedEnv
 from envs.classes import CLASSES
 from envs.metrics import METRIC_NAMES
 from envs.sim.actions import action_index
-from envs.torchrl_env import checked_action
+from envs.torchrl_env import checked_action, episode_done_spec
 from mass_rl.budget import SimStepBudget
 from mass_rl.navigation import LatticePose
 from mass_rl.perception import SegmentationTransform, Segmenter
@@ -158,12 +158,7 @@ class SemanticSearchEnv(EnvBase):
         )
         self.action_spec = Categorical(n_cells, shape=(), dtype=torch.int64)
         self.reward_spec = Unbounded((1,))
-        self.full_done_spec = Composite(
-            done=Categorical(2, (1,), dtype=torch.bool),
-            terminated=Categorical(2, (1,), dtype=torch.bool),
-            truncated=Categorical(2, (1,), dtype=torch.bool),
-            shape=(),
-        )
+        self.full_done_spec = episode_done_spec()
 
     # -- torchrl hooks ---------------------------------------------------------------------------
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
