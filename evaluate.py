@@ -152,6 +152,35 @@ def _build_mass(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
     )
 
 
+def _build_ppo(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
+    from baselines.ppo import PPOAgent
+
+    try:
+        return PPOAgent(
+            checkpoint=agent_cfg.checkpoint,
+            sim=sim,
+            deterministic=bool(agent_cfg.deterministic),
+            seed=episode_seed(agent_cfg.seed, key.id),
+        )
+    except (FileNotFoundError, ValueError) as error:
+        raise ConfigError(f"agent.checkpoint: {error}") from None
+
+
+@functools.cache
+def _sb3_model(checkpoint: str, deterministic: bool) -> Any:
+    from baselines.sb3_ppo import SB3PPOAgent
+
+    try:
+        return SB3PPOAgent.load(checkpoint, deterministic=deterministic)
+    except (FileNotFoundError, ValueError) as error:
+        raise ConfigError(f"agent.checkpoint: {error}") from None
+
+
+def _build_sb3_ppo(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
+    model = _sb3_model(str(agent_cfg.checkpoint), bool(agent_cfg.deterministic))
+    return model.with_seed(episode_seed(agent_cfg.seed, key.id))
+
+
 def _mass_is_privileged(agent_cfg: DictConfig) -> bool:
     return agent_cfg.perception.name == "gt" or agent_cfg.search.name == "oracle"
 
@@ -161,6 +190,8 @@ AGENTS: dict[str, AgentSpec] = {
     "expert": AgentSpec(_build_expert, privileged=True),
     "random": AgentSpec(_build_random),
     "mass": AgentSpec(_build_mass, privileged=_mass_is_privileged),
+    "ppo": AgentSpec(_build_ppo),
+    "sb3_ppo": AgentSpec(_build_sb3_ppo),
 }
 
 
@@ -272,6 +303,19 @@ def run(
         split_tasks = split_tasks or envs.split_tasks
         make_sim = make_sim or envs.RearrangeSim
     all_keys = list(split_tasks(cfg.split))
+    if cfg.env.get("room_types") is not None or cfg.env.get("episode_indices") is not None:
+        from envs.tasks.splits import filter_tasks
+
+        try:
+            all_keys = list(
+                filter_tasks(
+                    all_keys,
+                    room_types=cfg.env.get("room_types"),
+                    episode_indices=cfg.env.get("episode_indices"),
+                )
+            )
+        except ValueError as error:
+            raise ConfigError(f"env.room_types / env.episode_indices: {error}") from None
     validate_config(cfg, len(all_keys), agents=agents)
     keys = all_keys[: cfg.episodes]
     key_ids = [key.id for key in keys]

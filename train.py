@@ -5,12 +5,13 @@ Usage::
     python train.py algo=segmentation                      # the learned segmenter
     python train.py algo=segmentation algo.steps=200 output_dir=outputs/train/seg_try
     python train.py algo=bc                                # the learned semantic search
+    python train.py algo=ppo env=easy                      # end-to-end PPO, the easy preset
 
 Every algorithm counts the simulator renders it consumes in one
 :class:`~mass_rl.budget.SimStepBudget` (``budget.sim_steps``) and writes
 into ``output_dir``; rerunning with the same ``output_dir`` resumes.
-``algo=segmentation`` and ``algo=bc`` exist so far (``ppo``, ``ppo_search``
-and ``sb3_ppo`` come with their issue).
+``algo=ppo`` trains the end-to-end baseline on the tasks and phases of the
+``env`` group (``env=easy``: the sanity preset); see docs/baselines.md.
 """
 
 from __future__ import annotations
@@ -25,11 +26,20 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 from torchrl.record.loggers import get_logger
 
+from baselines.ppo import train_ppo
+from baselines.ppo_search import train_ppo_search
+from baselines.sb3_ppo import train_sb3_ppo
 from mass_rl.budget import SimStepBudget
 from mass_rl.perception.training import train_segmentation
 from mass_rl.search.imitation import train_bc
 
-ALGORITHMS = {"segmentation": train_segmentation, "bc": train_bc}
+ALGORITHMS = {
+    "segmentation": train_segmentation,
+    "bc": train_bc,
+    "ppo": train_ppo,
+    "ppo_search": train_ppo_search,
+    "sb3_ppo": train_sb3_ppo,
+}
 
 
 CONFIGS = Path(__file__).resolve().parent / "configs"
@@ -61,10 +71,74 @@ def run(cfg: DictConfig, *, algo: str, progress: bool = True) -> dict:
     )
     budget = SimStepBudget(int(cfg.budget.sim_steps))
     algo_cfg = OmegaConf.to_container(cfg.algo, resolve=True)
-    options = {"validate": _search_validator(progress)} if algo == "bc" else {}
+    options = _algorithm_options(cfg, algo, progress)
     return ALGORITHMS[algo](
         algo_cfg, out, budget=budget, logger=logger, progress=progress, **options
     )
+
+
+def _algorithm_options(cfg: DictConfig, algo: str, progress: bool) -> dict:
+    """The keyword options beyond the algo config: the env group, the val scorer."""
+    if algo == "bc":
+        return {"validate": _search_validator(progress)}
+    env_cfg = OmegaConf.to_container(cfg.env, resolve=True)
+    if algo in ("ppo", "ppo_search"):
+        return {"env_cfg": env_cfg, "validate": _policy_validator(cfg, algo)}
+    if algo == "sb3_ppo":
+        return {"env_cfg": env_cfg}
+    return {}
+
+
+def _compose_eval(overrides: list[str]) -> DictConfig:
+    """``evaluate.py``'s config with ``overrides``, inside or outside a Hydra run."""
+    from hydra import compose, initialize_config_dir
+    from hydra.core.global_hydra import GlobalHydra
+
+    if GlobalHydra.instance().is_initialized():  # inside train.py's main: same configs/
+        return compose("config", overrides=overrides)
+    with initialize_config_dir(version_base="1.3", config_dir=str(CONFIGS)):
+        return compose("config", overrides=overrides)
+
+
+def _policy_validator(cfg: DictConfig, algo: str):
+    """``validate(checkpoint, sim_steps)`` for the PPO baselines: ``evaluate.py`` on val.
+
+    The first ``algo.val_episodes`` val episodes of the training's env preset, at the
+    policy's image size, into ``output_dir/val/<sim_steps>``: ``agent=ppo`` for
+    ``algo=ppo``; for ``algo=ppo_search``, ``MassAgent`` with the learned segmenter and
+    the run's ``search.pt`` (exactly how ``algo=bc``'s search is scored).
+    """
+    import evaluate
+
+    env_overrides = [
+        f"env.{key}={json.dumps(value) if isinstance(value, list) else value}"
+        for key, value in OmegaConf.to_container(cfg.env, resolve=True).items()
+        if value is not None and key not in ("width", "height")
+    ]
+
+    def validate(checkpoint: Path, sim_steps: int) -> dict:
+        if algo == "ppo_search":
+            policy = [
+                "agent=mass",
+                "perception=learned",
+                "search=learned",
+                f"search.checkpoint={checkpoint.parent / 'search.pt'}",
+            ]
+        else:
+            policy = [f"agent={algo}", f"agent.checkpoint={checkpoint}"]
+        overrides = [
+            *policy,
+            "split=val",
+            f"episodes={cfg.algo.val_episodes}",
+            f"env.width={cfg.algo.width}",
+            f"env.height={cfg.algo.height}",
+            *env_overrides,
+            f"output_dir={Path(cfg.output_dir) / 'val' / str(sim_steps)}",
+        ]
+        summary = evaluate.run(_compose_eval(overrides), progress=False)
+        return {k: summary["metrics"][k]["mean"] for k in ("prop_fixed_strict", "success")}
+
+    return validate
 
 
 def _search_validator(progress: bool):
@@ -75,9 +149,6 @@ def _search_validator(progress: bool):
     """
 
     def validate(checkpoint: Path, output_dir: Path, algo_cfg: dict) -> dict:
-        from hydra import compose, initialize_config_dir
-        from hydra.core.global_hydra import GlobalHydra
-
         import evaluate
 
         overrides = [
@@ -91,12 +162,7 @@ def _search_validator(progress: bool):
             f"env.height={algo_cfg['height']}",
             f"output_dir={output_dir}",
         ]
-        if GlobalHydra.instance().is_initialized():  # inside train.py's main: same configs/
-            cfg = compose("config", overrides=overrides)
-        else:
-            with initialize_config_dir(version_base="1.3", config_dir=str(CONFIGS)):
-                cfg = compose("config", overrides=overrides)
-        return evaluate.run(cfg, progress=progress)
+        return evaluate.run(_compose_eval(overrides), progress=progress)
 
     return validate
 

@@ -2,6 +2,8 @@
 #   python train.py algo=segmentation algo.steps=200 output_dir=outputs/train/seg_quick
 defaults:
   - algo: segmentation
+  # The tasks and phases the RL baselines train on (the same group as evaluate.py's).
+  - env: default
   - _self_
 
 seed: 0

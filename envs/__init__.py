@@ -12,7 +12,15 @@ from envs.config import EnvConfig
 from envs.gym_env import GYM_ID, RoomRearrangeEnv
 from envs.scenes import ROOM_TYPES, make_scene
 from envs.sim import ACTIONS, RearrangeSim
-from envs.tasks import SPLITS, Task, TaskKey, TaskSchedule, make_task, split_tasks
+from envs.tasks import (
+    SPLITS,
+    Task,
+    TaskKey,
+    TaskSchedule,
+    make_task,
+    select_tasks,
+    split_tasks,
+)
 
 __all__ = [
     "ACTIONS",
@@ -33,6 +41,7 @@ __all__ = [
     "TaskSchedule",
     "make_scene",
     "make_task",
+    "select_tasks",
     "split_tasks",
 ]
 

@@ -23,7 +23,7 @@ from envs.metrics import METRIC_NAMES
 from envs.sim.actions import ACTIONS
 from envs.sim.core import ObservationField
 
-__all__ = ["RearrangeEnv", "checked_action", "episode_done_spec"]
+__all__ = ["RearrangeEnv", "checked_action", "episode_done_spec", "observation_tensors"]
 
 
 class RearrangeEnv(EnvBase):
@@ -102,7 +102,7 @@ class RearrangeEnv(EnvBase):
         self.schedule.seed(0 if seed is None else seed)
 
     def _observation(self, obs: Mapping, metrics: Mapping[str, float]) -> TensorDict:
-        entries = _tensors(obs, self._fields)
+        entries = observation_tensors(obs, self._fields)
         entries["info"] = {k: torch.tensor([metrics[k]], dtype=torch.float32) for k in METRIC_NAMES}
         return TensorDict(entries, batch_size=(), device=self.device)
 
@@ -137,13 +137,22 @@ def _spec(field: ObservationField) -> TensorSpec:
     return Bounded(field.low, field.high, shape, dtype=dtype)
 
 
-def _tensors(obs: Mapping, fields: Mapping) -> dict:
-    """The observation as (nested) tensors shaped like :func:`_specs`."""
+def observation_tensors(obs: Mapping, fields: Mapping) -> dict:
+    """The simulator's numpy observation as (nested) tensors shaped like the env's specs.
+
+    Args:
+        obs: what :meth:`envs.RearrangeSim.step` returns.
+        fields: :meth:`envs.RearrangeSim.observation_fields`.
+
+    Returns:
+        A dict of tensors (scalars shaped ``(1,)``), as :class:`RearrangeEnv` observes them;
+        agents that drive the numpy simulator feed torchrl policies with it.
+    """
     out = {}
     for name, field in fields.items():
         value = obs[name]
         if isinstance(field, Mapping):
-            out[name] = _tensors(value, field)
+            out[name] = observation_tensors(value, field)
         else:
             out[name] = torch.from_numpy(np.asarray(value).reshape(field.adapter_shape))
     return out

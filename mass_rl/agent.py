@@ -287,7 +287,8 @@ class MassAgent:
     # -- the plan ----------------------------------------------------------------------------------
     def _episode(self) -> Generator[str | GoalRequest, Any, None]:
         yield from self._explore(0)
-        yield "done"  # ends the walkthrough
+        if self._phase == 0:  # unless the walkthrough's step budget has ended it already
+            yield "done"  # ends the walkthrough
         yield from self._explore(1)
         self.detection = self.detector(self.maps[0], self.maps[1])
         self.rearranger.observe(self._obs)
@@ -310,12 +311,17 @@ class MassAgent:
 
     def _explore(self, phase: int) -> Generator[str | GoalRequest, Any, None]:
         cap = self.explore_steps[phase]
-        while self.steps[phase] < cap:
+
+        def over() -> bool:  # the exploration's steps are spent, or the env ended the phase
+            return self.steps[phase] >= cap or self._phase != phase
+
+        while not over():
             goals = yield GoalRequest(phase)
             if not goals:
                 return
             self.follower.set_goals(goals)
-            while (action := self.follower.act(self._obs)) is not None:
+            # A phase the env ended has reset the follower (observe): ask it nothing more.
+            while self._phase == phase and (action := self.follower.act(self._obs)) is not None:
                 if self.steps[phase] >= cap:
                     self.follower.reset()  # its last move's outcome is not read: forget it
                     return
@@ -324,7 +330,7 @@ class MassAgent:
                     break
                 yield action
             for action in LOOK_AROUND:
-                if self.steps[phase] >= cap:
+                if over():
                     return
                 yield action
 

@@ -35,3 +35,39 @@ def test_bad_settings(overrides, algo, match, tmp_path):
     cfg = _cfg(*overrides, f"output_dir={tmp_path}")
     with pytest.raises(train.ConfigError, match=match):
         train.run(cfg, algo=algo, progress=False)
+
+
+@pytest.mark.parametrize("env", ["default", "easy"])
+@pytest.mark.parametrize(
+    "preset",
+    [
+        "segmentation",
+        "bc",
+        "bc_smoke",
+        "ppo",
+        "ppo_smoke",
+        "ppo_search",
+        "ppo_search_smoke",
+        "sb3_ppo",
+        "sb3_ppo_smoke",
+    ],
+)
+def test_every_algo_composes_with_every_env_preset(preset, env):
+    cfg = _cfg(f"algo={preset}", f"env={env}")
+    assert cfg.algo.name in train.ALGORITHMS and cfg.algo.seed == cfg.seed
+    assert cfg.env.max_steps_walkthrough > 0 and "map" in cfg.env
+
+
+def test_ppo_presets_pass_their_option_checks():
+    from omegaconf import OmegaConf
+
+    from baselines.ppo import NETWORK_OPTIONS
+    from baselines.ppo_core import PPOSettings
+    from baselines.ppo_search import SEARCH_OPTIONS
+
+    presets = {"ppo": NETWORK_OPTIONS, "ppo_smoke": NETWORK_OPTIONS}
+    presets |= {"ppo_search": SEARCH_OPTIONS, "ppo_search_smoke": SEARCH_OPTIONS}
+    for preset, own in presets.items():
+        algo = OmegaConf.to_container(_cfg(f"algo={preset}").algo, resolve=True)
+        PPOSettings.from_options(algo, ignore=tuple(own))
+        assert set(own) <= set(algo), preset

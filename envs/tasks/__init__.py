@@ -2,7 +2,7 @@
 
 from envs.tasks.generate import EPISODES_PER_SCENE, Task, make_task
 from envs.tasks.schedule import TaskSchedule
-from envs.tasks.splits import SPLITS, TaskKey, scene_seeds, split_tasks
+from envs.tasks.splits import SPLITS, TaskKey, scene_seeds, select_tasks, split_tasks
 
 __all__ = [
     "EPISODES_PER_SCENE",
@@ -12,5 +12,6 @@ __all__ = [
     "TaskSchedule",
     "make_task",
     "scene_seeds",
+    "select_tasks",
     "split_tasks",
 ]

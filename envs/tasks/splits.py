@@ -9,6 +9,7 @@ change counts.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from functools import cache
 
@@ -17,7 +18,7 @@ import numpy as np
 from envs.scenes.layout import ROOM_TYPES
 from envs.tasks.generate import EPISODES_PER_SCENE, Task, make_task
 
-__all__ = ["SPLITS", "TaskKey", "scene_seeds", "split_tasks"]
+__all__ = ["SPLITS", "TaskKey", "scene_seeds", "filter_tasks", "select_tasks", "split_tasks"]
 
 SPLITS: dict[str, range] = {"train": range(0, 20), "val": range(20, 25), "test": range(25, 30)}
 _ORDER_SEEDS = {"train": 11, "val": 22, "test": 33}
@@ -80,3 +81,82 @@ def split_tasks(split: str) -> tuple[TaskKey, ...]:
         keys += [TaskKey(split, room_type, index, seed, e) for e in range(EPISODES_PER_SCENE)]
     order = np.random.default_rng(_ORDER_SEEDS[split]).permutation(len(keys))
     return tuple(keys[k] for k in order)
+
+
+def select_tasks(
+    split: str,
+    *,
+    room_types: Sequence[str] | None = None,
+    episode_indices: Sequence[int] | None = None,
+) -> tuple[TaskKey, ...]:
+    """The tasks of ``split`` in a chosen subset of room types and episode indices.
+
+    A named task set such as the ``env=easy`` preset (bathrooms, one moved
+    object) is a filter of a canonical split, so it keeps the split's scenes
+    and its evaluation order.
+
+    Args:
+        split: ``"train"``, ``"val"`` or ``"test"``.
+        room_types: keyword-only; keep these room types (``None``: all).
+        episode_indices: keyword-only; keep these RoomR episode indices, 0..49
+            (``None``: all). Index ``i`` moves ``1 + i // 10`` objects when it
+            changes no openable (even ``i``, or a scene without openables).
+
+    Returns:
+        The kept task keys, in the split's canonical order.
+
+    Raises:
+        ValueError: for an unknown split or room type, an index outside 0..49,
+            or a selection that keeps no task.
+
+    Examples:
+        >>> keys = select_tasks("val", room_types=["bathroom"], episode_indices=[0, 2])
+        >>> len(keys), {key.room_type for key in keys}
+        (10, {'bathroom'})
+    """
+    _check_split(split)
+    return filter_tasks(split_tasks(split), room_types=room_types, episode_indices=episode_indices)
+
+
+def filter_tasks(
+    keys: Sequence[TaskKey],
+    *,
+    room_types: Sequence[str] | None = None,
+    episode_indices: Sequence[int] | None = None,
+) -> tuple[TaskKey, ...]:
+    """The keys among ``keys`` of the given room types and episode indices, in order.
+
+    Args:
+        keys: task keys (anything with ``room_type`` and ``episode_index``).
+        room_types: keyword-only; as :func:`select_tasks`.
+        episode_indices: keyword-only; as :func:`select_tasks`.
+
+    Returns:
+        The kept keys.
+
+    Raises:
+        ValueError: as :func:`select_tasks`.
+
+    Examples:
+        >>> len(filter_tasks(split_tasks("val"), room_types=["kitchen"]))
+        250
+    """
+    if room_types is not None:
+        unknown = sorted(set(room_types) - set(ROOM_TYPES))
+        if unknown:
+            raise ValueError(f"unknown room type(s) {unknown}; valid: {', '.join(ROOM_TYPES)}")
+    indices = None if episode_indices is None else {int(e) for e in episode_indices}
+    if indices is not None and not indices <= set(range(EPISODES_PER_SCENE)):
+        bad = sorted(indices - set(range(EPISODES_PER_SCENE)))
+        raise ValueError(f"episode indices {bad} are outside 0..{EPISODES_PER_SCENE - 1}")
+    kept = tuple(
+        key
+        for key in keys
+        if (room_types is None or key.room_type in room_types)
+        and (indices is None or key.episode_index in indices)
+    )
+    if not kept:
+        raise ValueError(
+            f"room_types={room_types} and episode_indices={episode_indices} keep no task"
+        )
+    return kept

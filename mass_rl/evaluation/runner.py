@@ -43,7 +43,7 @@ _RUNNER_KEYS: tuple[str, ...] = (
 #: ``evaluate.py`` adds); every other numeric field is a metric.
 RECORD_KEYS: tuple[str, ...] = (*_RUNNER_KEYS, "env")
 
-_STEP_KEYS = ("steps_walkthrough", "steps_unshuffle", "wall_s")
+_STEP_KEYS = ("episode_return", "steps_walkthrough", "steps_unshuffle", "wall_s")
 
 
 def run_episode(sim: Any, agent: Any, task: Any, *, step_limit: int | None = None) -> dict:
@@ -58,7 +58,8 @@ def run_episode(sim: Any, agent: Any, task: Any, *, step_limit: int | None = Non
 
     Returns:
         Every metric of ``sim.episode_metrics()``, the agent's
-        ``episode_record()`` fields if it has that method, ``steps_walkthrough``,
+        ``episode_record()`` fields if it has that method, ``episode_return``
+        (the sum of the simulator's RoomR rewards), ``steps_walkthrough``,
         ``steps_unshuffle`` (from ``sim.steps_per_phase``) and ``wall_s`` (the
         wall-clock seconds from ``reset`` to the end of the episode).
 
@@ -76,6 +77,7 @@ def run_episode(sim: Any, agent: Any, task: Any, *, step_limit: int | None = Non
     agent.reset(obs)
     calls = 0
     done = False
+    episode_return = 0.0
     while not done:
         if step_limit is not None and calls >= step_limit:
             raise RuntimeError(
@@ -83,7 +85,8 @@ def run_episode(sim: Any, agent: Any, task: Any, *, step_limit: int | None = Non
                 f"{tuple(sim.steps_per_phase)}); is the simulator's step limit set?"
             )
         action = agent.act(obs)
-        obs, _reward, done, _info = sim.step(action)
+        obs, reward, done, _info = sim.step(action)
+        episode_return += float(reward)
         calls += 1
     wall_s = time.perf_counter() - start
 
@@ -98,6 +101,7 @@ def run_episode(sim: Any, agent: Any, task: Any, *, step_limit: int | None = Non
     steps_walkthrough, steps_unshuffle = sim.steps_per_phase
     return {
         **metrics,
+        "episode_return": episode_return,
         "steps_walkthrough": int(steps_walkthrough),
         "steps_unshuffle": int(steps_unshuffle),
         "wall_s": float(wall_s),

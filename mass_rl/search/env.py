@@ -73,6 +73,10 @@ class SemanticSearchEnv(EnvBase):
         detector: keyword-only; the map comparison (``MassAgent``'s default if ``None``).
         budget: keyword-only; a :class:`~mass_rl.budget.SimStepBudget` every
             simulator step is charged to, or ``None``.
+        stop_at_budget: keyword-only; when ``budget`` is spent, end the episode
+            (``truncated``) instead of raising ``BudgetExceededError``; every later
+            step then ends at once without a simulator step, flagged
+            ``("next", "budget_spent")`` (a PPO worker's share of the budget).
         seed: keyword-only; the agent's per-episode seed base (its rearrangement is deterministic).
         device: keyword-only; where the tensordicts live.
         **env_options: keyword-only; :class:`envs.RearrangeEnv`'s options
@@ -103,6 +107,7 @@ class SemanticSearchEnv(EnvBase):
         map_options: Mapping[str, Any] | None = None,
         detector=None,
         budget: SimStepBudget | None = None,
+        stop_at_budget: bool = False,
         seed: int = 0,
         device: torch.device | str | None = None,
         **env_options,
@@ -112,6 +117,8 @@ class SemanticSearchEnv(EnvBase):
 
         super().__init__(device=device, batch_size=torch.Size())
         self.budget = budget
+        self.stop_at_budget = bool(stop_at_budget)
+        self._out_of_budget = False
         self.seed_base = int(seed)
         self._episodes = 0
         if segmenter is None:
@@ -153,6 +160,7 @@ class SemanticSearchEnv(EnvBase):
             goals_left=Bounded(0, goals_per_phase, (1,), dtype=torch.int64),
             action_mask=Categorical(2, (n_cells,), dtype=torch.bool),
             low_level_steps=Bounded(0, 2**31 - 1, (1,), dtype=torch.int64),
+            budget_spent=Categorical(2, (1,), dtype=torch.bool),
             info=Composite({name: Unbounded((1,)) for name in METRIC_NAMES}, shape=()),
             shape=(),
         )
@@ -169,24 +177,25 @@ class SemanticSearchEnv(EnvBase):
         self.agent.observe(self._low)
         self._seen = self._oracle_changed_seen()
         steps, done = self._run_to_goal_request()
-        if done:
+        if done and not self._out_of_budget:
             raise RuntimeError("the episode ended before its first goal; is goals_per_phase 0?")
         out = self._observation(steps)
         out.update(self.full_done_spec.zero())
         return out
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        spent_before = self._out_of_budget
         self.search.set_goal(self._cell_of(tensordict.get("action")))
-        steps, done = self._run_to_goal_request()
+        steps, done = (0, True) if spent_before else self._run_to_goal_request()
         seen = self._oracle_changed_seen()
         reward = float(sum(seen) - sum(self._seen))
         self._seen = seen
         info = self._low["info"]
         if done:
             reward += float(info["prop_fixed_strict"])
-        out = self._observation(steps)
+        out = self._observation(steps, budget_spent=spent_before)
         out.set("reward", torch.tensor([reward], dtype=torch.float32))
-        truncated = bool(self._low["truncated"])
+        truncated = bool(self._low["truncated"]) or self._out_of_budget
         out.set("done", torch.tensor([done]))
         out.set("terminated", torch.tensor([done and not truncated]))
         out.set("truncated", torch.tensor([done and truncated]))
@@ -220,6 +229,9 @@ class SemanticSearchEnv(EnvBase):
                     return steps, False
                 continue  # nowhere to go: the agent ends the phase's exploration itself
             if self.budget is not None:
+                if self.stop_at_budget and self.budget.remaining == 0:
+                    self._out_of_budget = True
+                    return steps, True
                 self.budget.spend(1)
             step = self._low.empty()
             step.set("action", torch.tensor(action_index(decision)))
@@ -238,7 +250,7 @@ class SemanticSearchEnv(EnvBase):
     def _reachable(self) -> torch.Tensor:
         return torch.from_numpy(self._context().reachable.copy())
 
-    def _observation(self, steps: int) -> TensorDict:
+    def _observation(self, steps: int, *, budget_spent: bool = False) -> TensorDict:
         context = self._context()
         top_down = self._low["map", "top_down"]
         observation = context_observation(context, budget=self.search.budget, top_down=top_down)
@@ -251,6 +263,7 @@ class SemanticSearchEnv(EnvBase):
                 "goals_left": torch.tensor([self.search.budget.remaining(context.phase)]),
                 "action_mask": reachable,
                 "low_level_steps": torch.tensor([steps]),
+                "budget_spent": torch.tensor([budget_spent]),
                 "info": self._low["info"].clone(),
             },
             batch_size=(),

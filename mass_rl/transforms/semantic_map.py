@@ -5,10 +5,16 @@
 the map of the frame's phase, and writes that map's top-down view under
 ``("map", "top_down")``. It reads its inputs by configurable keys, so any
 env that gives depth, intrinsics and a pose (and per-pixel classes) can use it.
+
+The output is float32 over all classes by default (66 x 64 x 64: 1,081,344
+bytes a frame, 2.2 GB for a 2048-frame rollout). ``top_down_dtype`` and
+``top_down_classes`` make it compact for storing rollouts;
+:data:`COMPACT_TOP_DOWN_CLASSES` is the channel preset of the PPO baseline.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -18,11 +24,34 @@ from tensordict.utils import NestedKey
 from torchrl.data import Bounded, Composite
 from torchrl.envs.transforms import Transform
 
+from envs.classes import CLASS_INDEX, CLASSES, OPENABLE_TYPES, PICKUPABLE_TYPES
 from mass_rl.mapping import SemanticVoxelMap
 
-__all__ = ["PHASE_NAMES", "SemanticMapTransform", "ground_truth_map_transform"]
+__all__ = [
+    "COMPACT_TOP_DOWN_CLASSES",
+    "PHASE_NAMES",
+    "TOP_DOWN_DTYPES",
+    "SemanticMapTransform",
+    "ground_truth_map_transform",
+]
 
 PHASE_NAMES = ("walkthrough", "unshuffle")
+
+# The output dtypes by name. uint8 holds round(p * 255): probability p = value / 255.
+TOP_DOWN_DTYPES: dict[str, torch.dtype] = {
+    "float32": torch.float32,
+    "float16": torch.float16,
+    "uint8": torch.uint8,
+}
+UINT8_SCALE = 255.0
+
+# The classes that matter to the rearrangement policy: "structure" (the walls; the floor
+# layer lies below the top-down's height band, and the map has no free-space class), then
+# the openable and the pickupable types, in ``envs.CLASSES`` order. The 18 furniture
+# channels are left out. 48 channels: with ``top_down_dtype="uint8"`` a 64 x 64 top-down is
+# 48 * 64 * 64 = 196,608 bytes a frame (0.40 GB for 2048 frames, against 2.2 GB for the
+# default float32 over all 66 classes); float16 would take twice that, 0.81 GB.
+COMPACT_TOP_DOWN_CLASSES: tuple[str, ...] = ("structure", *OPENABLE_TYPES, *PICKUPABLE_TYPES)
 
 
 class SemanticMapTransform(Transform):
@@ -37,6 +66,13 @@ class SemanticMapTransform(Transform):
     ``both_phases=True``, each phase's under ``(out_key, "walkthrough")``
     and ``(out_key, "unshuffle")``. Planners reach the 3D maps with
     :meth:`voxel_map`.
+
+    The outputs can be compact (``top_down_dtype``, ``top_down_classes``):
+    the maps are kept in float32 over all classes as always, and only the
+    written copy keeps the chosen channels and is cast, so the compact output
+    is the default one, channel-selected and rounded. uint8 holds
+    ``round(p * 255)`` (round half to even, as :func:`torch.round`): read
+    ``value / 255`` as the probability, within ``1 / 510``.
 
     The top-down maps are kept, not recomputed: after each frame only the
     cells holding a voxel column the frame touched
@@ -67,9 +103,21 @@ class SemanticMapTransform(Transform):
         map_options: keyword-only; options of every
             :class:`~mass_rl.mapping.SemanticVoxelMap` (``grid``,
             ``num_classes``, ``detection_threshold``, ``carve_free_space``, ...).
+        top_down_dtype: keyword-only; the outputs' dtype, one of
+            :data:`TOP_DOWN_DTYPES`: ``"float32"`` (default), ``"float16"``
+            (round to nearest) or ``"uint8"`` (``round(p * 255)``, bounds 0..255);
+            the matching ``torch.dtype`` is accepted too.
+        top_down_classes: keyword-only; names from ``envs.CLASSES`` of the class
+            channels to output, in this order (e.g. :data:`COMPACT_TOP_DOWN_CLASSES`);
+            ``None`` (default): every class, channel ``c`` being ``envs.CLASSES[c]``.
+            Needs maps of ``len(envs.CLASSES)`` classes (the default ``num_classes``).
 
     Raises:
-        ValueError: when the class inputs are missing or doubly given.
+        ValueError: when the class inputs are missing or doubly given, for an
+            unknown ``top_down_dtype`` or class name (the message lists the valid
+            ones), for repeated or no class names, or for ``top_down_classes``
+            with a ``num_classes`` other than ``len(envs.CLASSES)``.
+        TypeError: when ``top_down_classes`` is a single string, not a sequence of names.
 
     Examples:
         >>> from torchrl.envs import TransformedEnv
@@ -79,6 +127,14 @@ class SemanticMapTransform(Transform):
         ... )
         >>> env.rollout(3)["next", "map", "top_down"].shape
         torch.Size([3, 66, 64, 64])
+
+        The PPO baseline's compact map, 192 KiB a frame:
+
+        >>> compact = ground_truth_map_transform(
+        ...     top_down_dtype="uint8", top_down_classes=COMPACT_TOP_DOWN_CLASSES
+        ... )
+        >>> compact.top_down_shape, compact.top_down_dtype, compact.top_down_nbytes
+        ((48, 64, 64), torch.uint8, 196608)
     """
 
     def __init__(
@@ -97,7 +153,11 @@ class SemanticMapTransform(Transform):
         z_range: tuple[float, float] = (0.025, 2.5),
         both_phases: bool = False,
         map_options: Mapping[str, Any] | None = None,
+        top_down_dtype: str | torch.dtype = "float32",
+        top_down_classes: Sequence[str] | None = None,
     ):
+        # The output options first: they need no map, and a typo should fail before any work.
+        dtype, classes = _checked_dtype(top_down_dtype), _checked_classes(top_down_classes)
         if (class_index_key is None) == (class_probs_key is None):
             raise ValueError(
                 "give exactly one of class_index_key (with an optional confidence_key) and "
@@ -125,8 +185,22 @@ class SemanticMapTransform(Transform):
         self.cell_size = float(cell_size)
         self.z_range = tuple(z_range)
         self.both_phases = bool(both_phases)
+        self.top_down_dtype = dtype
+        self.top_down_classes = classes
         probe = self._new_map()  # validates the options and gives the output shape
         self._top_down_shape = tuple(self._top_down(probe).shape)
+        # The output channels: None for all of them (a plain copy, the default's old path).
+        self._channels: torch.Tensor | None = None
+        if self.top_down_classes is not None:
+            if probe.num_classes != len(CLASSES):
+                raise ValueError(
+                    "top_down_classes names classes of envs.CLASSES, so the maps need "
+                    f"num_classes={len(CLASSES)}; got num_classes={probe.num_classes}"
+                )
+            indices = [CLASS_INDEX[name] for name in self.top_down_classes]
+            self._channels = torch.tensor(indices, dtype=torch.int64)
+        channels = self._top_down_shape[0] if self._channels is None else len(self._channels)
+        self._out_shape = (channels, *self._top_down_shape[1:])
         self._maps: list[list[SemanticVoxelMap]] = []
         # Per env: each phase's top-down map, kept up to date cell by cell, and the phase
         # of its last frame (whose map is the "top_down" output).
@@ -134,6 +208,16 @@ class SemanticMapTransform(Transform):
         self._phases: list[int] = []
 
     # -- access for planners ---------------------------------------------------------------------
+    @property
+    def top_down_shape(self) -> tuple[int, int, int]:
+        """One env's output ``(C_out, X, Y)``: ``C_out`` is ``len(top_down_classes)`` if given."""
+        return self._out_shape
+
+    @property
+    def top_down_nbytes(self) -> int:
+        """Bytes of one env's output per frame and output key (``both_phases`` writes three)."""
+        return math.prod(self._out_shape) * self.top_down_dtype.itemsize
+
     @property
     def num_envs(self) -> int:
         """Envs whose maps this transform holds (the batch, flattened)."""
@@ -179,7 +263,8 @@ class SemanticMapTransform(Transform):
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         batch = observation_spec.shape
-        spec = Bounded(0.0, 1.0, (*batch, *self._top_down_shape), dtype=torch.float32)
+        high = UINT8_SCALE if self.top_down_dtype == torch.uint8 else 1.0
+        spec = Bounded(0.0, high, (*batch, *self._out_shape), dtype=self.top_down_dtype)
         for key in self.out_keys:
             observation_spec[key] = spec.clone()
         return observation_spec
@@ -248,10 +333,31 @@ class SemanticMapTransform(Transform):
                 plans = [p[phase] for p, phase in zip(self._plans, self._phases, strict=True)]
             else:
                 plans = [p[PHASE_NAMES.index(name)] for p in self._plans]
-            # stack copies: the outputs keep their values when the kept maps change.
-            stacked = torch.stack(plans)
-            tensordict.set(key, stacked.reshape(*batch, *self._top_down_shape))
+            tensordict.set(key, self._output(plans).reshape(*batch, *self._out_shape))
         return tensordict
+
+    def _output(self, plans: list[torch.Tensor]) -> torch.Tensor:
+        """The kept float32 maps as one output ``(n, C_out, X, Y)``: a copy, channel-selected, cast.
+
+        A copy, so the outputs keep their values when the kept maps change. The conversion
+        works in place on that copy, a few passes over C_out x 64 x 64 values: about 0.2 ms
+        a frame for uint8 over all 66 classes (float32: 0.06 ms), against milliseconds for
+        the fusion (benchmarks/map_compact.py measures it).
+        """
+        if self._channels is None:
+            out = torch.stack(plans)
+        else:
+            out = torch.empty((len(plans), *self._out_shape))
+            for index, plan in enumerate(plans):
+                torch.index_select(plan, 0, self._channels, out=out[index])
+        if self.top_down_dtype == torch.uint8:
+            # The clamp guards the cast: a float16-rounded probability a hair above 1 must
+            # give 255, not wrap around to 0. The cast goes through int16 (exact for 0..255)
+            # because torch's CPU float32 -> uint8 cast is about 3x slower than float32 ->
+            # int16 -> uint8 (about 180 against 60 us for 66 x 64 x 64, one thread).
+            out = out.mul_(UINT8_SCALE).round_().clamp_(max=UINT8_SCALE)
+            return out.to(torch.int16).to(torch.uint8)
+        return out.to(self.top_down_dtype)  # float32: no copy
 
 
 def ground_truth_map_transform(**options) -> SemanticMapTransform:
@@ -288,3 +394,34 @@ def _frames(tensordict: TensorDictBase) -> Sequence[TensorDictBase]:
 
 def _as_tuple(key: NestedKey | Sequence[str]) -> tuple[str, ...]:
     return (key,) if isinstance(key, str) else tuple(key)
+
+
+def _checked_dtype(dtype: str | torch.dtype) -> torch.dtype:
+    """The ``torch.dtype`` of a ``top_down_dtype`` option (a name or the dtype itself)."""
+    if isinstance(dtype, torch.dtype) and dtype in TOP_DOWN_DTYPES.values():
+        return dtype
+    if isinstance(dtype, str) and dtype in TOP_DOWN_DTYPES:
+        return TOP_DOWN_DTYPES[dtype]
+    valid = ", ".join(repr(name) for name in TOP_DOWN_DTYPES)
+    raise ValueError(f"top_down_dtype must be one of {valid} (or that torch dtype), got {dtype!r}")
+
+
+def _checked_classes(classes: Sequence[str] | None) -> tuple[str, ...] | None:
+    """``top_down_classes`` as a tuple of known, distinct class names (``None`` stays)."""
+    if classes is None:
+        return None
+    if isinstance(classes, str):  # a str is a Sequence[str]: "mug" would be m, u, g
+        raise TypeError(f"top_down_classes must be a sequence of class names, got {classes!r}")
+    names = tuple(classes)
+    if not names:
+        raise ValueError("top_down_classes must name at least one class (None: all of them)")
+    unknown = [name for name in names if name not in CLASS_INDEX]
+    if unknown:
+        raise ValueError(
+            f"unknown top_down_classes {unknown!r}; valid classes (envs.CLASSES): "
+            f"{', '.join(CLASSES)}"
+        )
+    repeated = sorted({name for name in names if names.count(name) > 1})
+    if repeated:
+        raise ValueError(f"top_down_classes names {repeated!r} more than once")
+    return names

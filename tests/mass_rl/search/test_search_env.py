@@ -79,6 +79,20 @@ def test_budget_charges_every_low_level_step():
         env.close()
 
 
+def test_stop_at_budget_ends_the_episode_and_flags_later_steps():
+    budget = SimStepBudget(25)
+    env = masked_search_env(split="val", budget=budget, stop_at_budget=True, **SMALL)
+    try:
+        td = env.rollout(50, break_when_any_done=True)
+        assert budget.used == 25 == int(td["next", "low_level_steps"].sum())
+        assert bool(td["next", "truncated"][-1]) and not td["next", "budget_spent"].any()
+        after = env.rand_step(env.reset())["next"]
+        assert bool(after["budget_spent"]) and bool(after["done"])
+        assert int(after["low_level_steps"]) == 0 and budget.used == 25
+    finally:
+        env.close()
+
+
 def test_bad_action_is_refused_clearly():
     env = SemanticSearchEnv(split="val", **SMALL)
     try:

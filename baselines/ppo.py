@@ -1,0 +1,272 @@
+"""``algo=ppo``: end-to-end recurrent PPO on the benchmark's 59 RoomR actions.
+
+The RoomR baselines' recipe on torchrl parts: a CNN over 64x64 RGB-D joined with the
+pose, phase and held flag (:class:`~baselines.networks.RGBDStateEncoder`), a GRU core
+shared by actor and critic, RoomR's rewards (scaled by ``algo.reward_scale`` for the
+update; logged returns stay raw), both phases in one episode, trained by
+:func:`~baselines.ppo_core.train_ppo_loop` on train-split tasks of the ``env`` preset.
+Every env step is one simulator step charged to the budget.
+
+:class:`PPOAgent` plays a trained checkpoint in ``evaluate.py agent=ppo``: it drives the
+numpy simulator and feeds the same observations the torchrl env gives.
+"""
+
+from __future__ import annotations
+
+import functools
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule
+from torchrl.envs import Compose, InitTracker, RewardScaling, RewardSum, TransformedEnv
+
+from baselines.networks import RGBDStateEncoder, actor_critic, recurrent_primer
+from baselines.ppo_core import PPOModules, PPOSettings, read_policy_checkpoint, train_ppo_loop
+from mass_rl.budget import SimStepBudget
+
+__all__ = [
+    "NETWORK_OPTIONS",
+    "PPOAgent",
+    "load_ppo_policy",
+    "make_ppo_env",
+    "ppo_modules",
+    "train_ppo",
+]
+
+#: ``algo`` options of the network and env, beside :class:`PPOSettings`'s.
+NETWORK_OPTIONS = {
+    "name": "ppo",
+    "width": 64,
+    "height": 64,
+    "hidden": 128,
+    "reward_scale": 0.1,
+    "val_episodes": 20,
+}
+OBSERVATION_KEYS = ("rgb", "depth", "pose", "phase", "held")
+MIN_IMAGE_SIZE = 36  # the smallest image the encoder's three convolutions fit
+
+
+def ppo_modules(*, width: int, height: int, hidden: int) -> PPOModules:
+    """The recurrent actor-critic over RGB-D and the agent's state.
+
+    Args:
+        width: keyword-only; image width.
+        height: keyword-only; image height.
+        hidden: keyword-only; the GRU's size.
+
+    Returns:
+        The actor (59 actions) and critic.
+
+    Examples:
+        >>> ppo_modules(width=64, height=64, hidden=32).recurrent
+        True
+    """
+    from envs import ACTIONS
+
+    encoder = RGBDStateEncoder(height, width)
+    module = TensorDictModule(
+        _HeldFlag(encoder), in_keys=list(OBSERVATION_KEYS), out_keys=["embed"]
+    )
+    return actor_critic(module, embed=encoder.out_features, num_actions=len(ACTIONS), hidden=hidden)
+
+
+class _HeldFlag(torch.nn.Module):
+    """Passes ``held >= 0`` (an object is in hand) instead of the held class index."""
+
+    def __init__(self, encoder: RGBDStateEncoder):
+        super().__init__()
+        self.encoder = encoder
+
+    def forward(self, rgb, depth, pose, phase, held):
+        return self.encoder(rgb, depth, pose, phase, held >= 0)
+
+
+def make_ppo_env(
+    *,
+    tasks: tuple,
+    width: int,
+    height: int,
+    max_steps: tuple[int, int],
+    hidden: int,
+    reward_scale: float,
+) -> TransformedEnv:
+    """One worker's env: :class:`envs.RearrangeEnv` with the transforms PPO needs.
+
+    Args:
+        tasks: keyword-only; the task keys resets draw from.
+        width: keyword-only; image width.
+        height: keyword-only; image height.
+        max_steps: keyword-only; ``(walkthrough, unshuffle)`` step budgets.
+        hidden: keyword-only; the GRU size (its primer keeps the hidden state).
+        reward_scale: keyword-only; the factor on the rewards PPO learns from.
+
+    Returns:
+        ``RearrangeEnv`` + ``InitTracker``, ``RewardSum`` (raw returns),
+        ``RewardScaling`` and the GRU primer.
+    """
+    from envs import RearrangeEnv
+
+    return TransformedEnv(
+        RearrangeEnv(tasks=tasks, width=width, height=height, max_steps=max_steps),
+        Compose(
+            InitTracker(),
+            RewardSum(),
+            RewardScaling(loc=0.0, scale=reward_scale),
+            recurrent_primer(hidden),
+        ),
+    )
+
+
+def train_ppo(
+    algo_cfg: Mapping[str, Any],
+    out: Path,
+    *,
+    budget: SimStepBudget,
+    env_cfg: Mapping[str, Any],
+    validate: Callable[[Path, int], Mapping[str, float]] | None = None,
+    logger=None,
+    progress: bool = True,
+) -> dict[str, Any]:
+    """``python train.py algo=ppo``: train until the budget is spent, resumably.
+
+    Args:
+        algo_cfg: the ``algo`` config (:data:`NETWORK_OPTIONS` and :class:`PPOSettings`).
+        out: the run directory.
+        budget: keyword-only; the simulator steps to spend.
+        env_cfg: keyword-only; the ``env`` config: its phases' step budgets and task
+            subset (``room_types``, ``episode_indices``) of the train split.
+        validate: keyword-only; scores ``policy.pt`` on val (see :func:`train_ppo_loop`).
+        logger: keyword-only; a ``torchrl.record`` logger or ``None``.
+        progress: keyword-only; show a progress bar.
+
+    Returns:
+        The metrics (``out/metrics.json``).
+
+    Raises:
+        ValueError: for an unknown or invalid option.
+    """
+    from envs import select_tasks
+
+    network = _network_options(algo_cfg)
+    settings = PPOSettings.from_options(algo_cfg, ignore=tuple(NETWORK_OPTIONS))
+    if env_cfg.get("map"):
+        raise ValueError("env.map=true is not supported by algo=ppo yet; use env.map=false")
+    tasks = select_tasks(
+        "train",
+        room_types=env_cfg.get("room_types"),
+        episode_indices=env_cfg.get("episode_indices"),
+    )
+    max_steps = (int(env_cfg["max_steps_walkthrough"]), int(env_cfg["max_steps_unshuffle"]))
+    make_env = functools.partial(
+        make_ppo_env,
+        tasks=tasks,
+        width=network["width"],
+        height=network["height"],
+        max_steps=max_steps,
+        hidden=network["hidden"],
+        reward_scale=network["reward_scale"],
+    )
+    torch.manual_seed(settings.seed)  # the initial weights
+    modules = ppo_modules(
+        width=network["width"], height=network["height"], hidden=network["hidden"]
+    )
+    extra = {"algo": "ppo", **{k: network[k] for k in ("width", "height", "hidden")}}
+    return train_ppo_loop(
+        make_env=make_env,
+        modules=modules,
+        settings=settings,
+        out=out,
+        budget=budget,
+        extra_checkpoint=extra,
+        validate=validate,
+        logger=logger,
+        progress=progress,
+    )
+
+
+def _network_options(algo_cfg: Mapping[str, Any]) -> dict[str, Any]:
+    options = {**NETWORK_OPTIONS, **{k: algo_cfg[k] for k in NETWORK_OPTIONS if k in algo_cfg}}
+    for key, least in (("width", MIN_IMAGE_SIZE), ("height", MIN_IMAGE_SIZE), ("hidden", 1)):
+        if int(options[key]) < least:
+            raise ValueError(f"algo.{key} must be >= {least}, got {options[key]}")
+    if float(options["reward_scale"]) <= 0:
+        raise ValueError(f"algo.reward_scale must be > 0, got {options['reward_scale']}")
+    return options
+
+
+@functools.lru_cache(maxsize=4)
+def load_ppo_policy(path: Path) -> tuple[PPOModules, dict[str, Any]]:
+    """The actor-critic of an ``algo=ppo`` checkpoint and its options (cached: one load per run).
+
+    Raises:
+        ValueError: for a checkpoint of another algorithm (or not a PPO checkpoint).
+    """
+    data = read_policy_checkpoint(path)
+    extra = data["extra"]
+    if extra.get("algo") != "ppo":
+        raise ValueError(f"{path} is an algo={extra.get('algo')} checkpoint, not algo=ppo")
+    modules = ppo_modules(width=extra["width"], height=extra["height"], hidden=extra["hidden"])
+    modules.parameters_module().load_state_dict(data["model"])
+    return modules, extra
+
+
+class PPOAgent:
+    """A trained ``algo=ppo`` policy playing the numpy simulator (``evaluate.py agent=ppo``).
+
+    Args:
+        checkpoint: keyword-only; ``policy.pt`` (or ``last.pt``) of a ``train.py algo=ppo`` run.
+        sim: keyword-only; the simulator it plays (its observation fields).
+        deterministic: keyword-only; take the most likely action instead of sampling.
+        seed: keyword-only; the sampling seed of the episode.
+
+    Raises:
+        ValueError: for a checkpoint of another algorithm, or one trained at another image size.
+
+    Examples:
+        >>> agent = PPOAgent(checkpoint="outputs/train/ppo/policy.pt", sim=sim)  # doctest: +SKIP
+        >>> agent.reset(obs); agent.act(obs)  # doctest: +SKIP
+        1
+    """
+
+    def __init__(
+        self, *, checkpoint: Path | str, sim: Any, deterministic: bool = False, seed: int = 0
+    ):
+        from envs.torchrl_env import observation_tensors
+
+        self.modules, extra = load_ppo_policy(Path(checkpoint))
+        size = sim.observation_fields()["rgb"].shape[:2]
+        if tuple(size) != (extra["height"], extra["width"]):
+            raise ValueError(
+                f"{checkpoint} was trained on {extra['width']}x{extra['height']} images but the "
+                f"simulator renders {size[1]}x{size[0]}: set env.width={extra['width']} "
+                f"env.height={extra['height']}"
+            )
+        self.hidden = int(extra["hidden"])
+        self._fields = sim.observation_fields()
+        self._to_tensors = observation_tensors
+        self.deterministic = bool(deterministic)
+        self._generator = torch.Generator().manual_seed(int(seed))
+        self._state: TensorDict | None = None
+
+    def reset(self, obs: Mapping) -> None:
+        """Start an episode: a fresh recurrent state."""
+        self._state = None
+
+    @torch.no_grad()
+    def act(self, obs: Mapping) -> int:
+        """The action index for the simulator's observation ``obs``."""
+        td = TensorDict(
+            {k: v for k, v in self._to_tensors(obs, self._fields).items() if k in OBSERVATION_KEYS},
+            batch_size=(),
+        )
+        td["is_init"] = torch.tensor([self._state is None])
+        td["recurrent_state"] = torch.zeros(1, self.hidden) if self._state is None else self._state
+        out = self.modules.actor.get_dist_params(td)  # logits; the agent samples with its seed
+        self._state = out["next", "recurrent_state"]
+        logits = out["logits"]
+        if self.deterministic:
+            return int(logits.argmax())
+        return int(torch.multinomial(torch.softmax(logits, -1), 1, generator=self._generator))
