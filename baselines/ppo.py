@@ -1,7 +1,10 @@
 """``algo=ppo``: end-to-end recurrent PPO on the benchmark's 59 RoomR actions.
 
 The RoomR baselines' recipe on torchrl parts: a CNN over 64x64 RGB-D joined with the
-pose, phase and held flag (:class:`~baselines.networks.RGBDStateEncoder`), a GRU core
+pose, phase and held flag (:class:`~baselines.networks.RGBDStateEncoder`) and, with
+``env.map=true`` (the paper's "VRR + Map" row), a CNN over the top-down semantic map of
+:class:`~mass_rl.transforms.SemanticMapTransform` fed by the shipped segmenter (uint8,
+the :data:`~mass_rl.transforms.COMPACT_TOP_DOWN_CLASSES` channels), a GRU core
 shared by actor and critic, RoomR's rewards (scaled by ``algo.reward_scale`` for the
 update; logged returns stay raw), both phases in one episode, trained by
 :func:`~baselines.ppo_core.train_ppo_loop` on train-split tasks of the ``env`` preset.
@@ -23,7 +26,7 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torchrl.envs import Compose, InitTracker, RewardScaling, RewardSum, TransformedEnv
 
-from baselines.networks import RGBDStateEncoder, actor_critic, recurrent_primer
+from baselines.networks import RGBDStateEncoder, TopDownMapEncoder, actor_critic, recurrent_primer
 from baselines.ppo_core import PPOModules, PPOSettings, read_policy_checkpoint, train_ppo_loop
 from mass_rl.budget import SimStepBudget
 
@@ -32,6 +35,7 @@ __all__ = [
     "PPOAgent",
     "load_ppo_policy",
     "make_ppo_env",
+    "map_transforms",
     "ppo_modules",
     "train_ppo",
 ]
@@ -44,18 +48,22 @@ NETWORK_OPTIONS = {
     "hidden": 128,
     "reward_scale": 0.1,
     "val_episodes": 20,
+    "segmenter": "checkpoints/segmenter.pt",
+    "detection_threshold": 0.7,
 }
+MAP_KEY = ("map", "top_down")
 OBSERVATION_KEYS = ("rgb", "depth", "pose", "phase", "held")
 MIN_IMAGE_SIZE = 36  # the smallest image the encoder's three convolutions fit
 
 
-def ppo_modules(*, width: int, height: int, hidden: int) -> PPOModules:
-    """The recurrent actor-critic over RGB-D and the agent's state.
+def ppo_modules(*, width: int, height: int, hidden: int, map_channels: int = 0) -> PPOModules:
+    """The recurrent actor-critic over RGB-D, the agent's state and optionally the map.
 
     Args:
         width: keyword-only; image width.
         height: keyword-only; image height.
         hidden: keyword-only; the GRU's size.
+        map_channels: keyword-only; the top-down map's channels (0: no map).
 
     Returns:
         The actor (59 actions) and critic.
@@ -66,22 +74,54 @@ def ppo_modules(*, width: int, height: int, hidden: int) -> PPOModules:
     """
     from envs import ACTIONS
 
-    encoder = RGBDStateEncoder(height, width)
-    module = TensorDictModule(
-        _HeldFlag(encoder), in_keys=list(OBSERVATION_KEYS), out_keys=["embed"]
-    )
+    encoder = _PolicyEncoder(RGBDStateEncoder(height, width), map_channels)
+    in_keys = [*OBSERVATION_KEYS, *([MAP_KEY] if map_channels else [])]
+    module = TensorDictModule(encoder, in_keys=in_keys, out_keys=["embed"])
     return actor_critic(module, embed=encoder.out_features, num_actions=len(ACTIONS), hidden=hidden)
 
 
-class _HeldFlag(torch.nn.Module):
-    """Passes ``held >= 0`` (an object is in hand) instead of the held class index."""
+class _PolicyEncoder(torch.nn.Module):
+    """RGB-D and state (``held >= 0`` as the held flag), joined with the map's features if any."""
 
-    def __init__(self, encoder: RGBDStateEncoder):
+    def __init__(self, images: RGBDStateEncoder, map_channels: int):
         super().__init__()
-        self.encoder = encoder
+        self.images = images
+        self.map = TopDownMapEncoder(map_channels) if map_channels else None
+        self.out_features = images.out_features + (self.map.out_features if self.map else 0)
 
-    def forward(self, rgb, depth, pose, phase, held):
-        return self.encoder(rgb, depth, pose, phase, held >= 0)
+    def forward(self, rgb, depth, pose, phase, held, top_down=None):
+        features = self.images(rgb, depth, pose, phase, held >= 0)
+        if self.map is None:
+            return features
+        return torch.cat([features, self.map(top_down)], dim=-1)
+
+
+def map_transforms(*, segmenter: str, detection_threshold: float) -> list:
+    """The segmenter and compact map Transform of ``env.map=true``, in env order.
+
+    Args:
+        segmenter: keyword-only; the segmenter checkpoint.
+        detection_threshold: keyword-only; the map's detection threshold.
+
+    Returns:
+        ``[SegmentationTransform, SemanticMapTransform]`` writing ``("map", "top_down")``
+        as uint8 over :data:`~mass_rl.transforms.COMPACT_TOP_DOWN_CLASSES`.
+    """
+    from mass_rl.perception import LearnedSegmenter
+    from mass_rl.perception.transform import SegmentationTransform
+    from mass_rl.search.observation import SEARCH_CELL_SIZE
+    from mass_rl.transforms import COMPACT_TOP_DOWN_CLASSES, SemanticMapTransform
+
+    return [
+        SegmentationTransform(LearnedSegmenter(checkpoint=segmenter)),
+        SemanticMapTransform(
+            confidence_key="class_confidence",
+            cell_size=SEARCH_CELL_SIZE,
+            map_options={"detection_threshold": float(detection_threshold)},
+            top_down_dtype="uint8",
+            top_down_classes=COMPACT_TOP_DOWN_CLASSES,
+        ),
+    ]
 
 
 def make_ppo_env(
@@ -92,6 +132,7 @@ def make_ppo_env(
     max_steps: tuple[int, int],
     hidden: int,
     reward_scale: float,
+    map_options: Mapping[str, Any] | None = None,
 ) -> TransformedEnv:
     """One worker's env: :class:`envs.RearrangeEnv` with the transforms PPO needs.
 
@@ -102,16 +143,19 @@ def make_ppo_env(
         max_steps: keyword-only; ``(walkthrough, unshuffle)`` step budgets.
         hidden: keyword-only; the GRU size (its primer keeps the hidden state).
         reward_scale: keyword-only; the factor on the rewards PPO learns from.
+        map_options: keyword-only; :func:`map_transforms`'s options to add the map
+            (``env.map=true``), or ``None``.
 
     Returns:
-        ``RearrangeEnv`` + ``InitTracker``, ``RewardSum`` (raw returns),
-        ``RewardScaling`` and the GRU primer.
+        ``RearrangeEnv`` + [the map's transforms,] ``InitTracker``, ``RewardSum``
+        (raw returns), ``RewardScaling`` and the GRU primer.
     """
     from envs import RearrangeEnv
 
     return TransformedEnv(
         RearrangeEnv(tasks=tasks, width=width, height=height, max_steps=max_steps),
         Compose(
+            *(map_transforms(**map_options) if map_options else []),
             InitTracker(),
             RewardSum(),
             RewardScaling(loc=0.0, scale=reward_scale),
@@ -152,8 +196,7 @@ def train_ppo(
 
     network = _network_options(algo_cfg)
     settings = PPOSettings.from_options(algo_cfg, ignore=tuple(NETWORK_OPTIONS))
-    if env_cfg.get("map"):
-        raise ValueError("env.map=true is not supported by algo=ppo yet; use env.map=false")
+    map_options = _map_options(network) if env_cfg.get("map") else None
     tasks = select_tasks(
         "train",
         room_types=env_cfg.get("room_types"),
@@ -168,12 +211,12 @@ def train_ppo(
         max_steps=max_steps,
         hidden=network["hidden"],
         reward_scale=network["reward_scale"],
-    )
-    torch.manual_seed(settings.seed)  # the initial weights
-    modules = ppo_modules(
-        width=network["width"], height=network["height"], hidden=network["hidden"]
+        map_options=map_options,
     )
     extra = {"algo": "ppo", **{k: network[k] for k in ("width", "height", "hidden")}}
+    extra["map_options"] = map_options
+    torch.manual_seed(settings.seed)  # the initial weights
+    modules = _modules(extra)
     return train_ppo_loop(
         make_env=make_env,
         modules=modules,
@@ -184,6 +227,25 @@ def train_ppo(
         validate=validate,
         logger=logger,
         progress=progress,
+    )
+
+
+def _map_options(network: Mapping[str, Any]) -> dict[str, Any]:
+    if not Path(network["segmenter"]).is_file():
+        raise ValueError(f"algo.segmenter: no segmenter checkpoint at {network['segmenter']}")
+    return {
+        "segmenter": str(network["segmenter"]),
+        "detection_threshold": network["detection_threshold"],
+    }
+
+
+def _modules(extra: Mapping[str, Any]) -> PPOModules:
+    """The modules a checkpoint's ``extra`` describes (older checkpoints have no map)."""
+    from mass_rl.transforms import COMPACT_TOP_DOWN_CLASSES
+
+    channels = len(COMPACT_TOP_DOWN_CLASSES) if extra.get("map_options") else 0
+    return ppo_modules(
+        width=extra["width"], height=extra["height"], hidden=extra["hidden"], map_channels=channels
     )
 
 
@@ -208,7 +270,7 @@ def load_ppo_policy(path: Path) -> tuple[PPOModules, dict[str, Any]]:
     extra = data["extra"]
     if extra.get("algo") != "ppo":
         raise ValueError(f"{path} is an algo={extra.get('algo')} checkpoint, not algo=ppo")
-    modules = ppo_modules(width=extra["width"], height=extra["height"], hidden=extra["hidden"])
+    modules = _modules(extra)
     modules.parameters_module().load_state_dict(data["model"])
     return modules, extra
 
@@ -245,6 +307,9 @@ class PPOAgent:
                 f"env.height={extra['height']}"
             )
         self.hidden = int(extra["hidden"])
+        # The map is kept as in training: the same transforms, fed the same frames.
+        options = extra.get("map_options")
+        self._map = Compose(*map_transforms(**options)) if options else None
         self._fields = sim.observation_fields()
         self._to_tensors = observation_tensors
         self.deterministic = bool(deterministic)
@@ -258,10 +323,9 @@ class PPOAgent:
     @torch.no_grad()
     def act(self, obs: Mapping) -> int:
         """The action index for the simulator's observation ``obs``."""
-        td = TensorDict(
-            {k: v for k, v in self._to_tensors(obs, self._fields).items() if k in OBSERVATION_KEYS},
-            batch_size=(),
-        )
+        td = TensorDict(self._to_tensors(obs, self._fields), batch_size=())
+        if self._map is not None:  # a Transform's own hooks: reset at the episode's first frame
+            td = self._map._reset(None, td) if self._state is None else self._map._call(td)
         td["is_init"] = torch.tensor([self._state is None])
         td["recurrent_state"] = torch.zeros(1, self.hidden) if self._state is None else self._state
         out = self.modules.actor.get_dist_params(td)  # logits; the agent samples with its seed

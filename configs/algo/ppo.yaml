@@ -10,9 +10,10 @@ hidden: 128
 # Rewards are scaled by this for the update (a shared recurrent trunk did not learn on
 # raw rewards in torchrl_rl_recipes.md); logged returns stay raw.
 reward_scale: 0.1
-# Collector processes (MultiSyncCollector), one env each; env steps per worker per batch.
+# Collector processes (MultiSyncCollector), one env each; env steps per worker per batch
+# (at least the longest episode, 750 steps: every batch starts with fresh episodes).
 workers: 2
-frames_per_worker: 512
+frames_per_worker: 768
 # PPO: epochs over a batch, minibatches of whole time windows of sequence_length steps.
 epochs: 4
 minibatches: 4

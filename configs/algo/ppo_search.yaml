@@ -14,7 +14,7 @@ hidden: 64
 dilations: [1, 2, 4, 8]
 # Collector processes; goals (high-level steps) per worker per batch (about 11 an episode).
 workers: 2
-frames_per_worker: 64
+frames_per_worker: 32
 # Not recurrent (the map is the memory): minibatches of single goals.
 sequence_length: 1
 epochs: 4

@@ -100,3 +100,18 @@ def test_the_network_reads_the_env_observations():
         assert out["logits"].shape == (len(ACTIONS),) and 0 <= int(out["action"]) < len(ACTIONS)
     finally:
         env.close()
+
+
+def test_map_variant_trains_and_plays_with_the_compact_map(tmp_path):
+    from baselines.ppo_core import read_policy_checkpoint
+
+    cfg = _compose(
+        "train", "algo=ppo_smoke", "env=easy", "env.map=true", "budget.sim_steps=64",
+        f"output_dir={tmp_path}",
+    )  # fmt: skip
+    metrics = train.run(cfg, algo="ppo", progress=False)
+    assert metrics["sim_steps"] == 64 and "val_prop_fixed_strict" in metrics  # played by PPOAgent
+    extra = read_policy_checkpoint(tmp_path / "policy.pt")["extra"]
+    assert extra["map_options"]["segmenter"] == "checkpoints/segmenter.pt"
+    weights = read_policy_checkpoint(tmp_path / "policy.pt")["model"]
+    assert any(".map." in key for key in weights)  # the map encoder was trained
