@@ -21,6 +21,7 @@ from baselines.ppo_core import PPOModules
 
 __all__ = [
     "RGBDStateEncoder",
+    "SegmenterStateEncoder",
     "TopDownMapEncoder",
     "VectorEncoder",
     "actor_critic",
@@ -96,6 +97,60 @@ class RGBDStateEncoder(nn.Module):
         )
         features = torch.cat([self.cnn(image), state], dim=-1)
         return self.head(features).reshape(*batch, -1)
+
+
+class SegmenterStateEncoder(nn.Module):
+    """The shipped segmenter's encoder, frozen, over RGB-D and pixel heights, joined with the state.
+
+    ``algo.encoder=segmenter``: PPO starts from the perception the MaSS side paid for.
+    The segmenter's stem, down-sampling blocks and context (its decoder and head are
+    left out) give a feature map at 1/16 of the image, average-pooled to 4 x 4 and
+    read by one trainable layer. The frozen part stays in eval mode (its batch norms
+    keep their statistics) and gets no gradient.
+
+    Args:
+        checkpoint: a ``train.py algo=segmentation`` checkpoint.
+        out_features: keyword-only; the embedding size.
+    """
+
+    IN_KEYS = ("rgb", "depth", "intrinsics", "pose", "phase", "held")
+
+    def __init__(self, checkpoint: str, *, out_features: int = 256):
+        super().__init__()
+        from mass_rl.perception.learned import load_checkpoint
+
+        net, _ = load_checkpoint(checkpoint)
+        self.backbone = nn.ModuleDict({"stem": net.stem, "down": net.down, "context": net.context})
+        self.backbone.requires_grad_(False)
+        self.prepare = net.prepare
+        flat = net.widths[-1] * 16
+        self.head = nn.Sequential(
+            nn.Linear(flat + RGBDStateEncoder.STATE_FEATURES, out_features), nn.ReLU()
+        )
+        self.out_features = out_features
+
+    def train(self, mode: bool = True) -> SegmenterStateEncoder:
+        super().train(mode)
+        self.backbone.eval()
+        return self
+
+    def forward(self, rgb, depth, intrinsics, pose, phase, held) -> torch.Tensor:
+        from mass_rl.perception.model import pixel_heights
+
+        batch = rgb.shape[:-3]
+        flat_depth = depth.reshape(-1, *depth.shape[-2:])
+        flat_pose = pose.reshape(-1, 5)
+        with torch.no_grad():
+            heights = pixel_heights(flat_depth, intrinsics.reshape(-1, 3, 3), flat_pose)
+            x = self.prepare(rgb.reshape(-1, *rgb.shape[-3:]), flat_depth, heights)
+            x = self.backbone["stem"](x)
+            for block in self.backbone["down"]:
+                x = block(x)
+            x = nn.functional.adaptive_avg_pool2d(self.backbone["context"](x), 4).flatten(1)
+        state = torch.cat(
+            [flat_pose.float(), phase.float().reshape(-1, 1), held.float().reshape(-1, 1)], -1
+        )
+        return self.head(torch.cat([x, state], -1)).reshape(*batch, -1)
 
 
 class TopDownMapEncoder(nn.Module):

@@ -26,7 +26,13 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torchrl.envs import Compose, InitTracker, RewardScaling, RewardSum, TransformedEnv
 
-from baselines.networks import RGBDStateEncoder, TopDownMapEncoder, actor_critic, recurrent_primer
+from baselines.networks import (
+    RGBDStateEncoder,
+    SegmenterStateEncoder,
+    TopDownMapEncoder,
+    actor_critic,
+    recurrent_primer,
+)
 from baselines.ppo_core import PPOModules, PPOSettings, read_policy_checkpoint, train_ppo_loop
 from mass_rl.budget import SimStepBudget
 
@@ -50,13 +56,22 @@ NETWORK_OPTIONS = {
     "val_episodes": 20,
     "segmenter": "checkpoints/segmenter.pt",
     "detection_threshold": 0.7,
+    "encoder": "scratch",
 }
+ENCODERS = ("scratch", "segmenter")
 MAP_KEY = ("map", "top_down")
 OBSERVATION_KEYS = ("rgb", "depth", "pose", "phase", "held")
 MIN_IMAGE_SIZE = 36  # the smallest image the encoder's three convolutions fit
 
 
-def ppo_modules(*, width: int, height: int, hidden: int, map_channels: int = 0) -> PPOModules:
+def ppo_modules(
+    *,
+    width: int,
+    height: int,
+    hidden: int,
+    map_channels: int = 0,
+    segmenter_encoder: str | None = None,
+) -> PPOModules:
     """The recurrent actor-critic over RGB-D, the agent's state and optionally the map.
 
     Args:
@@ -64,6 +79,9 @@ def ppo_modules(*, width: int, height: int, hidden: int, map_channels: int = 0) 
         height: keyword-only; image height.
         hidden: keyword-only; the GRU's size.
         map_channels: keyword-only; the top-down map's channels (0: no map).
+        segmenter_encoder: keyword-only; a segmenter checkpoint whose frozen encoder
+            reads the images (``algo.encoder=segmenter``), or ``None`` for a CNN
+            trained from scratch.
 
     Returns:
         The actor (59 actions) and critic.
@@ -74,26 +92,41 @@ def ppo_modules(*, width: int, height: int, hidden: int, map_channels: int = 0) 
     """
     from envs import ACTIONS
 
-    encoder = _PolicyEncoder(RGBDStateEncoder(height, width), map_channels)
-    in_keys = [*OBSERVATION_KEYS, *([MAP_KEY] if map_channels else [])]
+    if segmenter_encoder:
+        images, image_keys = SegmenterStateEncoder(segmenter_encoder), SegmenterStateEncoder.IN_KEYS
+    else:
+        images, image_keys = _HeldFlag(RGBDStateEncoder(height, width)), OBSERVATION_KEYS
+    encoder = _PolicyEncoder(images, map_channels)
+    in_keys = [*image_keys, *([MAP_KEY] if map_channels else [])]
     module = TensorDictModule(encoder, in_keys=in_keys, out_keys=["embed"])
     return actor_critic(module, embed=encoder.out_features, num_actions=len(ACTIONS), hidden=hidden)
 
 
-class _PolicyEncoder(torch.nn.Module):
-    """RGB-D and state (``held >= 0`` as the held flag), joined with the map's features if any."""
+class _HeldFlag(torch.nn.Module):
+    """The scratch encoder, given ``held >= 0`` (an object is in hand), not the held class."""
 
-    def __init__(self, images: RGBDStateEncoder, map_channels: int):
+    def __init__(self, encoder: RGBDStateEncoder):
+        super().__init__()
+        self.encoder = encoder
+        self.out_features = encoder.out_features
+
+    def forward(self, rgb, depth, pose, phase, held):
+        return self.encoder(rgb, depth, pose, phase, held >= 0)
+
+
+class _PolicyEncoder(torch.nn.Module):
+    """The image-and-state encoder, joined with the map's features if there is a map."""
+
+    def __init__(self, images: torch.nn.Module, map_channels: int):
         super().__init__()
         self.images = images
         self.map = TopDownMapEncoder(map_channels) if map_channels else None
         self.out_features = images.out_features + (self.map.out_features if self.map else 0)
 
-    def forward(self, rgb, depth, pose, phase, held, top_down=None):
-        features = self.images(rgb, depth, pose, phase, held >= 0)
+    def forward(self, *inputs):
         if self.map is None:
-            return features
-        return torch.cat([features, self.map(top_down)], dim=-1)
+            return self.images(*inputs)
+        return torch.cat([self.images(*inputs[:-1]), self.map(inputs[-1])], dim=-1)
 
 
 def map_transforms(*, segmenter: str, detection_threshold: float) -> list:
@@ -215,6 +248,8 @@ def train_ppo(
     )
     extra = {"algo": "ppo", **{k: network[k] for k in ("width", "height", "hidden")}}
     extra["map_options"] = map_options
+    segmenter = str(network["segmenter"]) if network["encoder"] == "segmenter" else None
+    extra["segmenter_encoder"] = segmenter
     torch.manual_seed(settings.seed)  # the initial weights
     modules = _modules(extra)
     return train_ppo_loop(
@@ -245,7 +280,11 @@ def _modules(extra: Mapping[str, Any]) -> PPOModules:
 
     channels = len(COMPACT_TOP_DOWN_CLASSES) if extra.get("map_options") else 0
     return ppo_modules(
-        width=extra["width"], height=extra["height"], hidden=extra["hidden"], map_channels=channels
+        width=extra["width"],
+        height=extra["height"],
+        hidden=extra["hidden"],
+        map_channels=channels,
+        segmenter_encoder=extra.get("segmenter_encoder"),
     )
 
 
@@ -254,6 +293,11 @@ def _network_options(algo_cfg: Mapping[str, Any]) -> dict[str, Any]:
     for key, least in (("width", MIN_IMAGE_SIZE), ("height", MIN_IMAGE_SIZE), ("hidden", 1)):
         if int(options[key]) < least:
             raise ValueError(f"algo.{key} must be >= {least}, got {options[key]}")
+    if options["encoder"] not in ENCODERS:
+        valid = ", ".join(ENCODERS)
+        raise ValueError(f"algo.encoder must be one of {valid}, got {options['encoder']!r}")
+    if options["encoder"] == "segmenter" and not Path(options["segmenter"]).is_file():
+        raise ValueError(f"algo.segmenter: no segmenter checkpoint at {options['segmenter']}")
     if float(options["reward_scale"]) <= 0:
         raise ValueError(f"algo.reward_scale must be > 0, got {options['reward_scale']}")
     return options

@@ -5,6 +5,14 @@ seed: ${seed}
 # Observations: RGB-D at this size, the pose, phase and held flag.
 width: 64
 height: 64
+# The image encoder: "scratch" (a CNN trained with the policy) or "segmenter" (the shipped
+# segmenter's encoder, frozen: PPO starts from the perception the MaSS side paid for).
+encoder: scratch
+# The segmenter of encoder=segmenter and of env.map=true's map (the "VRR + Map" row: the
+# top-down map of SemanticMapTransform, uint8, the classes of COMPACT_TOP_DOWN_CLASSES),
+# and the map's detection threshold (perception=learned's).
+segmenter: checkpoints/segmenter.pt
+detection_threshold: 0.7
 # The GRU core shared by actor and critic.
 hidden: 128
 # Rewards are scaled by this for the update (a shared recurrent trunk did not learn on

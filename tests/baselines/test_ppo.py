@@ -115,3 +115,22 @@ def test_map_variant_trains_and_plays_with_the_compact_map(tmp_path):
     assert extra["map_options"]["segmenter"] == "checkpoints/segmenter.pt"
     weights = read_policy_checkpoint(tmp_path / "policy.pt")["model"]
     assert any(".map." in key for key in weights)  # the map encoder was trained
+
+
+def test_segmenter_encoder_is_frozen_and_in_eval_mode(tmp_path):
+    from baselines.ppo_core import read_policy_checkpoint
+    from mass_rl.perception.learned import load_checkpoint
+
+    cfg = _compose(
+        "train", "algo=ppo_smoke", "env=easy", "algo.encoder=segmenter", "budget.sim_steps=32",
+        "algo.frames_per_worker=32", "algo.val_episodes=1", f"output_dir={tmp_path}",
+    )  # fmt: skip
+    assert train.run(cfg, algo="ppo", progress=False)["sim_steps"] == 32
+    weights = read_policy_checkpoint(tmp_path / "policy.pt")["model"]
+    shipped = load_checkpoint("checkpoints/segmenter.pt")[0].state_dict()
+    frozen = {k.split("backbone.", 1)[1]: v for k, v in weights.items() if ".backbone." in k}
+    assert frozen and all(torch.equal(v, shipped[k]) for k, v in frozen.items())
+    with pytest.raises(ValueError, match="algo.encoder must be one of scratch, segmenter"):
+        train.run(
+            _compose("train", "algo=ppo_smoke", "algo.encoder=resnet"), algo="ppo", progress=False
+        )
