@@ -281,20 +281,17 @@ def train_ppo_loop(
                 **losses,
             }
             last = counting.plan(budget) is None
-            if last or state["iteration"] % settings.checkpoint_every == 0:
+            every = settings.validate_every
+            validating = validate is not None and (
+                last or (every and state["iteration"] % every == 0)
+            )
+            if last or validating or state["iteration"] % settings.checkpoint_every == 0:
                 _save(out, net, optimiser, state, settings, budget, extra_checkpoint)
                 if on_save is not None:
                     on_save(out, modules)
-            if validate is not None and (
-                last
-                or (settings.validate_every and state["iteration"] % settings.validate_every == 0)
-            ):
-                row.update(
-                    {
-                        f"val_{k}": float(v)
-                        for k, v in validate(out / "policy.pt", budget.used).items()
-                    }
-                )
+            if validating:  # the policy just saved
+                scores = validate(out / "policy.pt", budget.used)
+                row.update({f"val_{k}": float(v) for k, v in scores.items()})
             _append_jsonl(curve_path, row)
             plot_learning_curve(
                 out / "learning_curve.png",
