@@ -14,7 +14,7 @@ them: a held-class index has no order a network should read into).
 
 Every env step is one simulator step charged to the run's
 :class:`~mass_rl.budget.SimStepBudget` (resets are not renders a policy
-acts on, so, as for ``algo=ppo``, they are not charged; DESIGN.md).
+acts on, so, as for ``algo=ppo``, they are not charged; docs/design.md).
 """
 
 from __future__ import annotations

@@ -8,7 +8,7 @@ from collections.abc import Callable
 
 
 def recorder(bench: str, common: dict, *, digits: int | None = None) -> Callable[..., dict]:
-    """A ``record(name, value, unit, **extra)`` building one JSON line of DESIGN.md's format.
+    """A ``record(name, value, unit, **extra)`` building one JSON line of docs/design.md's format.
 
     Args:
         bench: the benchmark's name (the ``bench`` field).

@@ -7,7 +7,7 @@ defaults:
   - _self_
 
 seed: 0
-# Every simulator render a training command consumes counts against this (DESIGN.md).
+# Every simulator render a training command consumes counts against this (docs/design.md).
 budget:
   sim_steps: 100000
 # Checkpoints, metrics, images and logs go here; rerunning with the same dir resumes.

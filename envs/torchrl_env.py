@@ -29,7 +29,7 @@ __all__ = ["RearrangeEnv", "checked_action", "episode_done_spec", "observation_t
 class RearrangeEnv(EnvBase):
     """Walkthrough then unshuffle, one torchrl episode per task.
 
-    Observations (DESIGN.md): ``rgb`` (uint8 HxWx3), ``depth`` (float32 HxW,
+    Observations (docs/design.md): ``rgb`` (uint8 HxWx3), ``depth`` (float32 HxW,
     metres, 0 = no hit), ``intrinsics`` (3x3), ``pose`` (5,), ``phase``,
     ``held`` and ``action_success`` (each shape ``(1,)``); with
     ``privileged=True`` the ground truth under ``("privileged", ...)``. The

@@ -1,4 +1,4 @@
-"""The one sample budget every training command counts against (DESIGN.md).
+"""The one sample budget every training command counts against (docs/design.md).
 
 A simulator step is one render of the environment: an env step, or one
 image collected for the segmenter. ``algo=bc`` and ``algo=ppo`` compare

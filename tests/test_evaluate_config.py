@@ -81,7 +81,10 @@ def test_unknown_agent_group_lists_valid_ones():
         ("episodes=abc", "episodes must be an integer"),
         ("episodes=true", "episodes must be an integer"),
         ("split=dev", "split='dev' is not a split; choose one of train, val, test"),
-        ("agent.name=maas", "unknown agent 'maas'; valid agents: expert, mass, ppo, random, sb3_ppo"),
+        (
+            "agent.name=maas",
+            "unknown agent 'maas'; valid agents: expert, mass, ppo, random, sb3_ppo",
+        ),
         ("output_dir=''", "output_dir must not be empty"),
         ("env.width=0", "env.width must be >= 1"),
         ("env.max_steps_unshuffle=1.5", "env.max_steps_unshuffle must be an integer"),

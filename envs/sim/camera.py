@@ -1,6 +1,6 @@
 """Pinhole camera geometry shared by rendering, intrinsics and visibility.
 
-Convention (DESIGN.md): yaw counter-clockwise from +x, pitch > 0 looks
+Convention (docs/design.md): yaw counter-clockwise from +x, pitch > 0 looks
 down; camera frame x right, y down, z forward; depth is planar z-depth.
 """
 

@@ -1,6 +1,6 @@
 """The voxel grid: bounds, voxel size and the world <-> voxel index arithmetic.
 
-World frame (DESIGN.md): z up, metres, relative to the episode start. A voxel
+World frame (docs/design.md): z up, metres, relative to the episode start. A voxel
 ``(i, j, k)`` covers ``lower + [i, i + 1) * voxel_size`` along x (likewise y,
 z); its linear key is ``(i * ny + j) * nz + k`` (C order), so sorting keys
 sorts voxels by x, then y, then z.

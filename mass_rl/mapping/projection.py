@@ -1,6 +1,6 @@
 """Pinhole back-projection of depth images into the world frame, and its inverse.
 
-Conventions (DESIGN.md, ``envs.sim.camera``):
+Conventions (docs/design.md, ``envs.sim.camera``):
 
 - depth is planar z-depth in metres; 0 means no hit;
 - camera frame: x right, y down, z forward; pixel ``(u, v) = (column, row)``

@@ -1,7 +1,7 @@
 """The navigation lattice: cells 0.25 m apart around the episode start, and the agent's pose on it.
 
 A *cell* is a pair of integers ``(u, v)``: the lattice point at ``(u * step,
-v * step)`` metres in the agent's relative frame (DESIGN.md), so the episode
+v * step)`` metres in the agent's relative frame (docs/design.md), so the episode
 start is cell ``(0, 0)``. Cells are the agent's possible positions (RoomR
 moves are one step of 0.25 m), not areas: in a :class:`~mass_rl.mapping.VoxelGrid`
 whose corner is a whole number of voxels from the start, every lattice

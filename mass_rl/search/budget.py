@@ -15,7 +15,7 @@ from mass_rl.budget import BudgetExceededError
 
 __all__ = ["PHASES", "SearchBudget", "check_phase"]
 
-PHASES = (0, 1)  # walkthrough, unshuffle (DESIGN.md's ``phase`` key)
+PHASES = (0, 1)  # walkthrough, unshuffle (docs/design.md's ``phase`` key)
 
 
 def check_phase(phase) -> int:

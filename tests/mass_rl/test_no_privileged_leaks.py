@@ -1,4 +1,4 @@
-"""Ground truth may feed only code named oracle or ground truth (DESIGN.md; checked statically).
+"""Ground truth may feed only code named oracle or ground truth (docs/design.md; static check).
 
 In ``mass_rl``, every use of privileged simulator state (a ``"privileged"`` key, a
 ``privileged=`` option, the simulator or world behind an env: ``.sim``, ``.world``)
