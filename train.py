@@ -26,8 +26,11 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 from torchrl.record.loggers import get_logger
 
+from baselines.ppo import check_options as check_ppo_options
 from baselines.ppo import train_ppo
+from baselines.ppo_search import check_options as check_search_options
 from baselines.ppo_search import train_ppo_search
+from baselines.sb3_ppo import resolve_options as resolve_sb3_options
 from baselines.sb3_ppo import train_sb3_ppo
 from mass_rl.budget import SimStepBudget
 from mass_rl.perception.training import train_segmentation
@@ -42,6 +45,13 @@ ALGORITHMS = {
 }
 
 
+#: Algorithm -> ``check(algo_cfg, env_cfg)``, run before any work (raises ``ValueError``).
+OPTION_CHECKS = {
+    "ppo": check_ppo_options,
+    "ppo_search": check_search_options,
+    "sb3_ppo": resolve_sb3_options,
+}
+
 CONFIGS = Path(__file__).resolve().parent / "configs"
 
 
@@ -53,7 +63,8 @@ def run(cfg: DictConfig, *, algo: str, progress: bool = True) -> dict:
     """Run ``algo`` with ``cfg`` and return its metrics.
 
     Raises:
-        ConfigError: for an unknown algorithm, a bad budget or logger.
+        ConfigError: for an unknown algorithm, a bad budget or logger, or (PPO
+            baselines) any bad ``algo`` or ``env`` option, before any work starts.
     """
     if algo not in ALGORITHMS:
         raise ConfigError(f"unknown algo {algo!r}; valid: {', '.join(ALGORITHMS)}")
@@ -62,6 +73,13 @@ def run(cfg: DictConfig, *, algo: str, progress: bool = True) -> dict:
     backend = cfg.logger.backend or ""
     if backend not in ("", "csv", "tensorboard"):
         raise ConfigError(f"logger.backend must be csv, tensorboard or empty, got {backend!r}")
+    algo_cfg = OmegaConf.to_container(cfg.algo, resolve=True)
+    env_cfg = OmegaConf.to_container(cfg.env, resolve=True)
+    if algo in OPTION_CHECKS:
+        try:
+            OPTION_CHECKS[algo](algo_cfg, env_cfg)
+        except ValueError as error:
+            raise ConfigError(str(error)) from None
     out = Path(cfg.output_dir)
     torch.set_num_threads(int(cfg.algo.get("threads", torch.get_num_threads())))
     logger = (
@@ -70,7 +88,6 @@ def run(cfg: DictConfig, *, algo: str, progress: bool = True) -> dict:
         else None
     )
     budget = SimStepBudget(int(cfg.budget.sim_steps))
-    algo_cfg = OmegaConf.to_container(cfg.algo, resolve=True)
     options = _algorithm_options(cfg, algo, progress)
     return ALGORITHMS[algo](
         algo_cfg, out, budget=budget, logger=logger, progress=progress, **options

@@ -39,6 +39,7 @@ from mass_rl.budget import SimStepBudget
 __all__ = [
     "NETWORK_OPTIONS",
     "PPOAgent",
+    "check_options",
     "load_ppo_policy",
     "make_ppo_env",
     "map_transforms",
@@ -227,9 +228,7 @@ def train_ppo(
     """
     from envs import select_tasks
 
-    network = _network_options(algo_cfg)
-    settings = PPOSettings.from_options(algo_cfg, ignore=tuple(NETWORK_OPTIONS))
-    map_options = _map_options(network) if env_cfg.get("map") else None
+    network, settings, map_options = check_options(algo_cfg, env_cfg)
     tasks = select_tasks(
         "train",
         room_types=env_cfg.get("room_types"),
@@ -263,6 +262,35 @@ def train_ppo(
         logger=logger,
         progress=progress,
     )
+
+
+def check_options(
+    algo_cfg: Mapping[str, Any], env_cfg: Mapping[str, Any]
+) -> tuple[dict[str, Any], PPOSettings, dict[str, Any] | None]:
+    """Every ``algo=ppo`` option checked before any work starts.
+
+    Args:
+        algo_cfg: the ``algo`` config.
+        env_cfg: the ``env`` config.
+
+    Returns:
+        The network options, the loop's settings and the map options (``None``
+        without ``env.map``).
+
+    Raises:
+        ValueError: naming the bad option and what is valid.
+
+    Examples:
+        >>> check_options({"width": 64}, {"map": False})[1].workers
+        2
+        >>> check_options({"encoder": "resnet"}, {})
+        Traceback (most recent call last):
+        ...
+        ValueError: algo.encoder must be one of scratch, segmenter, got 'resnet'
+    """
+    network = _network_options(algo_cfg)
+    settings = PPOSettings.from_options(algo_cfg, ignore=tuple(NETWORK_OPTIONS))
+    return network, settings, _map_options(network) if env_cfg.get("map") else None
 
 
 def _map_options(network: Mapping[str, Any]) -> dict[str, Any]:

@@ -31,7 +31,13 @@ from baselines.ppo_core import PPOModules, PPOSettings, train_ppo_loop
 from mass_rl.budget import SimStepBudget
 from mass_rl.search.network import SemanticSearchPolicy, save_search_checkpoint
 
-__all__ = ["SEARCH_OPTIONS", "make_search_env", "search_modules", "train_ppo_search"]
+__all__ = [
+    "SEARCH_OPTIONS",
+    "check_options",
+    "make_search_env",
+    "search_modules",
+    "train_ppo_search",
+]
 
 #: ``algo`` options of the env and networks, beside :class:`PPOSettings`'s.
 SEARCH_OPTIONS = {
@@ -149,6 +155,32 @@ def make_search_env(
     return TransformedEnv(env, Compose(ActionMask(), InitTracker(), RewardSum()))
 
 
+def check_options(
+    algo_cfg: Mapping[str, Any], env_cfg: Mapping[str, Any]
+) -> tuple[dict[str, Any], PPOSettings]:
+    """Every ``algo=ppo_search`` option checked before any work starts.
+
+    Args:
+        algo_cfg: the ``algo`` config.
+        env_cfg: the ``env`` config (``env.map`` does not apply: the search env is all map).
+
+    Returns:
+        The env and network options, and the loop's settings.
+
+    Raises:
+        ValueError: naming the bad option and what is valid.
+    """
+    options = {**SEARCH_OPTIONS, **{k: algo_cfg[k] for k in SEARCH_OPTIONS if k in algo_cfg}}
+    settings = PPOSettings.from_options(algo_cfg, ignore=tuple(SEARCH_OPTIONS))
+    if not Path(options["segmenter"]).is_file():
+        raise ValueError(f"algo.segmenter: no segmenter checkpoint at {options['segmenter']}")
+    if int(options["goals_per_phase"]) < 1:
+        raise ValueError(f"algo.goals_per_phase must be >= 1, got {options['goals_per_phase']}")
+    if env_cfg.get("map"):
+        raise ValueError("env.map=true does not apply to algo=ppo_search (it acts on the map)")
+    return options, settings
+
+
 def train_ppo_search(
     algo_cfg: Mapping[str, Any],
     out: Path,
@@ -178,10 +210,7 @@ def train_ppo_search(
     """
     from envs import select_tasks
 
-    options = {**SEARCH_OPTIONS, **{k: algo_cfg[k] for k in SEARCH_OPTIONS if k in algo_cfg}}
-    settings = PPOSettings.from_options(algo_cfg, ignore=tuple(SEARCH_OPTIONS))
-    if not Path(options["segmenter"]).is_file():
-        raise ValueError(f"algo.segmenter: no segmenter checkpoint at {options['segmenter']}")
+    options, settings = check_options(algo_cfg, env_cfg)
     tasks = select_tasks(
         "train",
         room_types=env_cfg.get("room_types"),

@@ -29,6 +29,12 @@ def test_default_config():
         ([], "dreamer", "unknown algo"),
         (["budget.sim_steps=0"], "segmentation", "sim_steps"),
         (["logger.backend=wandb"], "segmentation", "logger.backend"),
+        (["algo=ppo", "algo.encoder=resnet"], "ppo", "algo.encoder must be one of"),
+        (["algo=ppo", "algo.frames_per_worker=100"], "ppo", "must divide"),
+        (["algo=ppo", "+algo.learning_rate=1"], "ppo", "unknown algo option"),
+        (["algo=ppo_search", "env.map=true"], "ppo_search", "does not apply"),
+        (["algo=ppo_search", "algo.segmenter=nowhere.pt"], "ppo_search", "no segmenter"),
+        (["algo=sb3_ppo", "algo.n_steps=0"], "sb3_ppo", "n_steps"),
     ],
 )
 def test_bad_settings(overrides, algo, match, tmp_path):
