@@ -235,6 +235,14 @@ def main(argv: list[str] | None = None) -> None:
         print(
             json.dumps({"bench": "budget_comparison", "multiple": args.multiple, **row}), flush=True
         )
+    for row in rows[1:-1]:
+        # MaSS has one point (its whole budget): it passes a baseline's final score at a
+        # fraction of at most budget / (the baseline's steps), if it passes it at all.
+        passes = rows[0]["prop_fixed_strict"] > row["prop_fixed_strict"]
+        fraction = round(budget / row["sim_steps"], 4) if passes else None
+        name = f"mass_passes_{row['name']}_at_fraction"
+        line = {"bench": "budget_comparison", "name": name, "value": fraction, "unit": "at most"}
+        print(json.dumps(line), flush=True)
 
 
 if __name__ == "__main__":
