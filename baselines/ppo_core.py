@@ -58,6 +58,8 @@ __all__ = [
 
 CHECKPOINT_FORMAT = "mass-rl-ppo-v1"
 SEED_STRIDE = 10_007  # a prime, so iteration seeds never collide with worker offsets
+#: Settings a resumed run may change: when it checkpoints and validates, and its threads.
+RESUMABLE_CHANGES = ("checkpoint_every", "validate_every", "threads")
 
 
 @dataclass(frozen=True)
@@ -484,10 +486,14 @@ def _resume(path: Path, net, optimiser, settings: PPOSettings, budget: SimStepBu
         (path.parent / "curve.jsonl").unlink(missing_ok=True)
         return {"iteration": 0, "resumed_from": 0}
     checkpoint = read_policy_checkpoint(path)
-    if checkpoint.get("settings") != asdict(settings):
+    saved, now = checkpoint.get("settings") or {}, asdict(settings)
+    # Those of RESUMABLE_CHANGES change when things are measured, not what is learned.
+    changed = sorted(k for k in now if k not in RESUMABLE_CHANGES and saved.get(k) != now[k])
+    if changed:
+        was = ", ".join(f"{k}={saved.get(k)!r}" for k in changed)
         raise ValueError(
-            f"{path} was written with other algo settings ({checkpoint.get('settings')}); "
-            "use another output_dir or the same settings"
+            f"{path} was written with other algo settings ({was}); pass those to resume, or "
+            "use another output_dir"
         )
     net.load_state_dict(checkpoint["model"])
     optimiser.load_state_dict(checkpoint["optimiser"])

@@ -100,3 +100,11 @@ def test_resume_after_a_kill_equals_an_uninterrupted_run(tmp_path):
         assert torch.equal(value, b["model"][key]), key
     metrics = json.loads((killed / "metrics.json").read_text())
     assert metrics["resumed_from_iteration"] >= 2
+
+
+def test_resume_refuses_other_settings_and_names_them(tmp_path):
+    train_cartpole(tmp_path, frames=256, **SMALL)
+    with pytest.raises(ValueError, match="lr=0.001"):
+        train_cartpole(tmp_path, frames=512, **{**SMALL, "lr": 0.01})
+    metrics = train_cartpole(tmp_path, frames=512, **{**SMALL, "checkpoint_every": 3})
+    assert metrics["sim_steps"] == 512 and metrics["resumed_from_iteration"] == 1
