@@ -147,9 +147,8 @@ class SegmenterStateEncoder(nn.Module):
             for block in self.backbone["down"]:
                 x = block(x)
             x = nn.functional.adaptive_avg_pool2d(self.backbone["context"](x), 4).flatten(1)
-        state = torch.cat(
-            [flat_pose.float(), phase.float().reshape(-1, 1), held.float().reshape(-1, 1)], -1
-        )
+        held_flag = (held >= 0).float().reshape(-1, 1)  # an object in hand, as the scratch CNN's
+        state = torch.cat([flat_pose.float(), phase.float().reshape(-1, 1), held_flag], -1)
         return self.head(torch.cat([x, state], -1)).reshape(*batch, -1)
 
 

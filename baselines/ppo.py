@@ -97,7 +97,8 @@ def ppo_modules(
         images, image_keys = SegmenterStateEncoder(segmenter_encoder), SegmenterStateEncoder.IN_KEYS
     else:
         images, image_keys = _HeldFlag(RGBDStateEncoder(height, width)), OBSERVATION_KEYS
-    encoder = _PolicyEncoder(images, map_channels)
+    # Without a map the image encoder is the whole encoder (the checkpoints' layout).
+    encoder = _PolicyEncoder(images, map_channels) if map_channels else images
     in_keys = [*image_keys, *([MAP_KEY] if map_channels else [])]
     module = TensorDictModule(encoder, in_keys=in_keys, out_keys=["embed"])
     return actor_critic(module, embed=encoder.out_features, num_actions=len(ACTIONS), hidden=hidden)
@@ -116,17 +117,15 @@ class _HeldFlag(torch.nn.Module):
 
 
 class _PolicyEncoder(torch.nn.Module):
-    """The image-and-state encoder, joined with the map's features if there is a map."""
+    """The image-and-state encoder joined with the top-down map's (the last input)."""
 
     def __init__(self, images: torch.nn.Module, map_channels: int):
         super().__init__()
         self.images = images
-        self.map = TopDownMapEncoder(map_channels) if map_channels else None
-        self.out_features = images.out_features + (self.map.out_features if self.map else 0)
+        self.map = TopDownMapEncoder(map_channels)
+        self.out_features = images.out_features + self.map.out_features
 
     def forward(self, *inputs):
-        if self.map is None:
-            return self.images(*inputs)
         return torch.cat([self.images(*inputs[:-1]), self.map(inputs[-1])], dim=-1)
 
 
