@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 from envs.classes import OPENABLE_TYPES, PICKUPABLE_TYPES
 
 __all__ = ["ACTIONS", "ACTION_INDEX", "action_index"]
@@ -48,10 +50,15 @@ def action_index(action: int | str) -> int:
         if action not in ACTION_INDEX:
             raise ValueError(f"unknown action {action!r}; valid names: {', '.join(ACTIONS)}")
         return ACTION_INDEX[action]
-    try:
-        index = int(action)
-    except (TypeError, ValueError):
-        raise ValueError(f"action must be an int index or a name, got {action!r}") from None
-    if index != action or not 0 <= index < len(ACTIONS):
-        raise ValueError(f"action index {action!r} out of range; valid: 0..{len(ACTIONS) - 1}")
+    # An integer scalar of any kind (Python, numpy, a 0-d array); never a bool or a float,
+    # which int() would silently truncate.
+    value = np.asarray(action)
+    if isinstance(action, bool) or value.ndim != 0 or not np.issubdtype(value.dtype, np.integer):
+        raise ValueError(
+            f"action must be an integer index or an action name, got {action!r} "
+            f"({type(action).__name__}); valid: 0..{len(ACTIONS) - 1} or a name of envs.ACTIONS"
+        )
+    index = int(action)
+    if not 0 <= index < len(ACTIONS):
+        raise ValueError(f"action index {index} out of range; valid: 0..{len(ACTIONS) - 1}")
     return index
