@@ -59,13 +59,20 @@ def load_checkpoint(path: Path | str) -> tuple[SegmentationNet, dict[str, Any]]:
     """
     path = Path(path)
     data = read_checkpoint(path, checkpoint_format=FORMAT, what="segmentation")
+    missing = sorted({"classes", "state_dict"} - set(data))
+    if missing:
+        raise CheckpointError(f"{path} lacks {missing}: not a complete segmentation checkpoint")
     if data["classes"] != list(CLASSES):
         raise CheckpointError(
             f"{path} was trained for another class table ({len(data['classes'])} classes); "
             f"this code has {len(CLASSES)} (envs.CLASSES): retrain with train.py algo=segmentation"
         )
     net = SegmentationNet.from_options(data, num_classes=len(CLASSES))
-    net.load_state_dict(data["state_dict"])
+    try:
+        net.load_state_dict(data["state_dict"])
+    except RuntimeError as error:  # torch lists every mismatched tensor: keep its first line
+        reason = str(error).strip().splitlines()[0]
+        raise CheckpointError(f"{path}: its weights do not fit the network: {reason}") from error
     extra = {k: v for k, v in data.items() if k not in ("state_dict", "format")}
     return net.eval(), extra
 

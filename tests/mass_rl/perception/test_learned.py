@@ -81,6 +81,14 @@ def test_bad_checkpoints_give_clear_errors(tmp_path):
     save_checkpoint(tmp_path / "small.pt", SegmentationNet(num_classes=5, widths=(4, 4, 4, 4)))
     with pytest.raises(CheckpointError, match="another class table"):
         load_checkpoint(tmp_path / "small.pt")
+    save_checkpoint(tmp_path / "ok.pt", SegmentationNet(widths=(4, 4, 4, 4), head_width=4))
+    data = torch.load(tmp_path / "ok.pt", weights_only=True)
+    torch.save({k: v for k, v in data.items() if k != "classes"}, tmp_path / "no_classes.pt")
+    with pytest.raises(CheckpointError, match=r"lacks \['classes'\]"):
+        load_checkpoint(tmp_path / "no_classes.pt")
+    torch.save({**data, "state_dict": {}}, tmp_path / "no_weights.pt")
+    with pytest.raises(CheckpointError, match="weights do not fit"):
+        load_checkpoint(tmp_path / "no_weights.pt")
 
 
 def test_confusion_matrix_and_sweep_by_hand():
