@@ -324,7 +324,13 @@ def run(
     env_config = OmegaConf.to_container(cfg.env, resolve=True)
 
     out = Path(cfg.output_dir)
-    store = EpisodeStore(out / "episodes.jsonl")
+    try:
+        store = EpisodeStore(out / "episodes.jsonl")
+    except ValueError as error:  # a damaged line other than the last: nothing is guessed
+        raise ConfigError(
+            f"{error}; repair or delete that line (its episode is then run again), or use "
+            "another output_dir"
+        ) from None
     _check_resumable(store, split=cfg.split, agent_config=agent_config, env_config=env_config)
     resumed = len(set(key_ids) & store.done_ids())
     beyond = len(store) - resumed

@@ -228,6 +228,15 @@ def test_run_writes_contract_and_resumes(tmp_path, capsys, fake_random_agent):
     assert summary["episodes"] == 1
 
 
+def test_a_damaged_middle_line_is_a_clear_error(tmp_path, fake_random_agent):
+    out = tmp_path / "eval"
+    _run(_compose(["agent=random", "episodes=2", f"output_dir={out}"]))
+    lines = (out / "episodes.jsonl").read_text().splitlines()
+    (out / "episodes.jsonl").write_text(lines[0][:-5] + "\n" + lines[1] + "\n")
+    with pytest.raises(ConfigError, match=r"episodes.jsonl:1: not a JSON line.*repair or delete"):
+        _run(_compose(["agent=random", "episodes=2", f"output_dir={out}"]))
+
+
 def test_run_refuses_to_mix_configurations(tmp_path, fake_random_agent):
     out = tmp_path / "eval"
     _run(_compose(["agent=random", "episodes=1", f"output_dir={out}"]))
