@@ -80,12 +80,31 @@ def write_json_atomic(path: str | os.PathLike, obj: Any, *, indent: int | None =
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(to_jsonable(obj), indent=indent, allow_nan=False) + "\n"
+    _remove_stale_temporaries(path)
     tmp = path.with_name(f".{path.name}.tmp.{os.getpid()}")
     with open(tmp, "w", encoding="utf-8") as f:
         f.write(text)
         f.flush()
         os.fsync(f.fileno())
     os.replace(tmp, path)
+
+
+def _remove_stale_temporaries(path: Path) -> None:
+    """Delete ``path``'s temporary files left by writers that were killed (their pid is gone)."""
+    for stale in path.parent.glob(f".{path.name}.tmp.*"):
+        pid = stale.name.rsplit(".", 1)[-1]
+        if pid.isdigit() and not _alive(int(pid)):
+            stale.unlink(missing_ok=True)
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)  # signal 0: only asks whether the process exists
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's live process
+        return True
+    return True
 
 
 class EpisodeStore:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import warnings
 
 import numpy as np
@@ -156,3 +157,17 @@ def test_write_json_atomic(tmp_path):
     write_json_atomic(path, {"episodes": 2, "metrics": {}})
     assert json.loads(path.read_text()) == {"episodes": 2, "metrics": {}}
     assert sorted(p.name for p in path.parent.iterdir()) == ["summary.json"]  # no temp left
+
+
+def test_write_json_atomic_removes_what_killed_writers_left(tmp_path):
+    import subprocess
+    import sys
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    path = tmp_path / "summary.json"
+    (tmp_path / f".summary.json.tmp.{dead.pid}").write_text("{")  # a killed writer's
+    live = tmp_path / f".summary.json.tmp.{os.getppid()}"  # a live process's: kept
+    live.write_text("{")
+    write_json_atomic(path, {"episodes": 0, "metrics": {}})
+    assert sorted(p.name for p in tmp_path.iterdir()) == [live.name, "summary.json"]
