@@ -30,7 +30,7 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, FancyArrowPatch, Patch, Rectangle
 
 from envs.classes import CLASS_INDEX, CLASS_KIND, CLASSES
-from envs.scenes.layout import AGENT_RADIUS, GRID_STEP
+from envs.scenes.layout import AGENT_RADIUS, GRID_STEP, ROOM_TYPES
 from envs.sim.core import RearrangeSim
 from envs.tasks import EPISODES_PER_SCENE, SPLITS, Task, make_task, scene_seeds
 
@@ -43,7 +43,8 @@ _KEYS = ("split", "scene", "episode", "out", "width", "height")
 _USAGE = (
     "usage: python -m envs.show split=val scene=0 episode=3 out=DIR [width=224] [height=224]\n"
     f"  split    one of {', '.join(SPLITS)} (default val)\n"
-    "  scene    index into the split's scene list, scene_seeds(split) order\n"
+    "  scene    index into the split's scene list, scene_seeds(split) order, or a\n"
+    '           record\'s room_type/index (scene: "bedroom/2" in episodes.jsonl)\n'
     "           (0..19 for val/test, 0..79 for train; default 0)\n"
     f"  episode  RoomR episode index, 0..{EPISODES_PER_SCENE - 1} (default 0)\n"
     "  out      output folder (default show/<split>-<scene>-<episode>)\n"
@@ -348,6 +349,8 @@ def parse_args(argv: Sequence[str]) -> dict:
         >>> args = parse_args(["split=val", "scene=2", "episode=3"])
         >>> args["split"], args["scene"], args["episode"], args["width"]
         ('val', 2, 3, 224)
+        >>> parse_args(["scene=bedroom/2"])["scene"]  # a record's scene
+        12
     """
     raw: dict[str, str] = {}
     for arg in argv:
@@ -365,7 +368,7 @@ def parse_args(argv: Sequence[str]) -> dict:
     n_scenes = len(scene_seeds(split))
     args = {
         "split": split,
-        "scene": _int_arg(raw, "scene", 0, 0, n_scenes - 1, f" ({split} has {n_scenes} scenes)"),
+        "scene": _scene_arg(raw, split, n_scenes),
         "episode": _int_arg(raw, "episode", 0, 0, EPISODES_PER_SCENE - 1, ""),
         "width": _int_arg(raw, "width", 224, 16, 1024, ""),
         "height": _int_arg(raw, "height", 224, 16, 1024, ""),
@@ -376,6 +379,21 @@ def parse_args(argv: Sequence[str]) -> dict:
         raise ValueError("out must be a folder path, got ''")
     args["out"] = Path(out)
     return args
+
+
+def _scene_arg(raw: dict[str, str], split: str, n_scenes: int) -> int:
+    """The scene's index in ``scene_seeds(split)``, from an index or a record's ``room/index``."""
+    room, sep, index = raw.get("scene", "").partition("/")
+    if not sep:
+        return _int_arg(raw, "scene", 0, 0, n_scenes - 1, f" ({split} has {n_scenes} scenes)")
+    per_room = n_scenes // len(ROOM_TYPES)
+    if room not in ROOM_TYPES or not index.isdigit() or int(index) >= per_room:
+        rooms = ", ".join(ROOM_TYPES)
+        raise ValueError(
+            f"scene must be an index or a record's room_type/index (rooms: {rooms}; "
+            f"index 0..{per_room - 1}), got {raw['scene']!r}"
+        )
+    return ROOM_TYPES.index(room) * per_room + int(index)
 
 
 def _int_arg(raw: dict[str, str], key: str, default: int, low: int, high: int, note: str) -> int:

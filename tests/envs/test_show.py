@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from envs.show import FILES, class_colors, main, parse_args, render_episode_pngs
-from envs.tasks import split_tasks
+from envs.tasks import scene_seeds, split_tasks
 
 
 def test_render_episode_pngs_writes_three_nonblank_pngs(tmp_path):
@@ -34,10 +34,14 @@ def test_parse_args_defaults_and_errors(tmp_path):
         (["episode=50"], "0..49"),
         (["episode=three"], "integer"),
         (["scene"], "key=value"),
+        (["scene=bedroom/5"], "index 0..4"),
+        (["scene=attic/0"], "room_type/index"),
     ]:
         with pytest.raises(ValueError, match=match):
             parse_args(bad)
     assert main(["scene=-1"]) == 2
+    # A record's scene, "bedroom/2": the split's bedroom scene 2 (seed 22 in val).
+    assert scene_seeds("val")[parse_args(["scene=bedroom/2"])["scene"]] == ("bedroom", 22)
 
 
 def test_class_colors_are_distinct():
