@@ -6,9 +6,14 @@ import argparse
 import json
 from collections.abc import Callable
 
+from mass_rl.cpu import cpu_description
+
 
 def recorder(bench: str, common: dict, *, digits: int | None = None) -> Callable[..., dict]:
     """A ``record(name, value, unit, **extra)`` building one JSON line of docs/design.md's format.
+
+    Every line also names the CPU (:func:`mass_rl.cpu.cpu_description`: model, torch's
+    kernel level, AVX-512/AMX/bfloat16 flags).
 
     Args:
         bench: the benchmark's name (the ``bench`` field).
@@ -22,7 +27,8 @@ def recorder(bench: str, common: dict, *, digits: int | None = None) -> Callable
             value = round(value, digits)
             if "per_round" in extra:
                 extra["per_round"] = [round(v, digits) for v in extra["per_round"]]
-        return {"bench": bench, "name": name, "value": value, "unit": unit, **extra, **common}
+        line = {"bench": bench, "name": name, "value": value, "unit": unit, **extra, **common}
+        return {**line, **cpu_description()}  # figures of different hosts are never mixed up
 
     return record
 

@@ -57,6 +57,7 @@ from torchrl.envs import ParallelEnv, SerialEnv
 
 from envs import ACTIONS, FewCoreParallelEnv, RearrangeEnv, RearrangeSim, TaskKey
 from envs.tasks import scene_seeds
+from mass_rl.cpu import cpu_description
 
 BENCH = "env_throughput"
 EPISODES = 6  # distinct episodes per scene every variant cycles through
@@ -313,6 +314,7 @@ def _records(
             "per_round": [round(v, digits) for v in per_round],
             **extra,
             **common,
+            **cpu_description(),
         }
 
     def ratio(a: str, b: str) -> list[float]:

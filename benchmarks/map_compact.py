@@ -46,6 +46,7 @@ from tensordict import TensorDict
 from torchrl.envs import Compose, TransformedEnv
 
 from envs import ACTIONS, CLASS_INDEX, RearrangeEnv
+from mass_rl.cpu import cpu_description
 from mass_rl.transforms import ground_truth_map_transform
 from mass_rl.transforms.semantic_map import COMPACT_TOP_DOWN_CLASSES
 
@@ -138,6 +139,7 @@ def run(*, episodes: int, seed: int, width: int, height: int) -> list[dict]:
             records.append(
                 {
                     "bench": BENCH,
+                    **cpu_description(),
                     "top_down_dtype": dtype,
                     "top_down_classes": "all" if classes is None else "COMPACT_TOP_DOWN_CLASSES",
                     "channels": transform.top_down_shape[0],

@@ -28,11 +28,11 @@ class_weighting: none
 # miou_pickupable on 500 fresh val images went from 0.323 to 0.422; 2.0 with flips
 # gave 0.498 against 0.476 with 1.0 and no flips).
 dice_weight: 2.0
-# float32 | bfloat16: the training forward pass under bfloat16 autocast (weights, optimizer
-# and loss stay float32), 1.25x the steps a second on a CPU with bfloat16 units (AMX or
-# AVX512-BF16, as the 2-core machine has; a 3000-step trial scored as float32 did). Use
-# float32 on CPUs without them, where bfloat16 is emulated and slow.
-precision: bfloat16
+# auto | float32 | bfloat16: the training forward pass under bfloat16 autocast (weights,
+# optimizer and loss stay float32), 1.25x the steps a second on a CPU with bfloat16 units
+# (AMX or AVX512-BF16); where they are absent bfloat16 is emulated and tens of times slower.
+# auto (default) picks bfloat16 only where the CPU has them (mass_rl.cpu, logged).
+precision: auto
 # Torch threads: 2 uses both cores of the 2-core machine (1.6x the steps a second of one
 # thread); set 1 when another process computes beside it (two threads then thrash).
 threads: 2

@@ -9,6 +9,7 @@ write ``segmenter.pt``, ``metrics.json`` and ``MODEL_CARD.md``.
 from __future__ import annotations
 
 import json
+import logging
 import time
 from pathlib import Path
 from typing import Any
@@ -24,6 +25,8 @@ from mass_rl.perception.images import GroundTruthImages, ImageSetConfig, collect
 from mass_rl.perception.learned import load_checkpoint, save_checkpoint
 from mass_rl.perception.metrics import ConfusionMatrix, ThresholdSweep
 from mass_rl.perception.model import SegmentationNet, pixel_heights
+
+_log = logging.getLogger(__name__)
 
 __all__ = ["CropSampler", "evaluate_segmenter", "soft_dice_loss", "train_segmentation"]
 
@@ -255,14 +258,40 @@ def _class_anchors(
     return [(np.asarray(images), np.stack(pixels)) for _, (images, pixels) in sorted(found.items())]
 
 
-PRECISIONS = {"float32": None, "bfloat16": torch.bfloat16}
+PRECISIONS = {"float32": None, "bfloat16": torch.bfloat16, "auto": None}
+
+
+def resolve_precision(precision: str, *, flags: frozenset[str] | None = None) -> str:
+    """``auto`` made concrete: bfloat16 where the CPU has bfloat16 units, else float32.
+
+    Args:
+        precision: ``float32``, ``bfloat16`` or ``auto``.
+        flags: keyword-only; the CPU flags (default: detected, :func:`mass_rl.cpu.cpu_flags`).
+
+    Returns:
+        ``float32`` or ``bfloat16``.
+
+    Raises:
+        ValueError: for another value.
+
+    Examples:
+        >>> resolve_precision("auto", flags=frozenset({"avx2"}))
+        'float32'
+        >>> resolve_precision("auto", flags=frozenset({"avx512_bf16"}))
+        'bfloat16'
+    """
+    from mass_rl.cpu import has_native_bfloat16
+
+    if precision not in PRECISIONS:
+        raise ValueError(f"unknown precision {precision!r}; valid: {', '.join(PRECISIONS)}")
+    if precision != "auto":
+        return precision
+    return "bfloat16" if has_native_bfloat16(flags) else "float32"
 
 
 def _autocast_dtype(precision: str) -> torch.dtype | None:
     """The autocast dtype of the training forward pass; None: plain float32."""
-    if precision not in PRECISIONS:
-        raise ValueError(f"unknown precision {precision!r}; valid: {', '.join(PRECISIONS)}")
-    return PRECISIONS[precision]
+    return PRECISIONS[resolve_precision(precision)]
 
 
 def _heights(arrays: dict[str, np.ndarray]) -> torch.Tensor:
@@ -287,7 +316,9 @@ def _train_steps(
     net.train()
     steps, every, size = int(cfg["steps"]), int(cfg["checkpoint_every"]), int(cfg["batch_size"])
     dice_weight = float(cfg.get("dice_weight", 0.0))
-    autocast = _autocast_dtype(cfg.get("precision", "float32"))
+    precision = resolve_precision(cfg.get("precision", "float32"))
+    _log.info("segmentation training in %s (precision=%s)", precision, cfg.get("precision"))
+    autocast = _autocast_dtype(precision)
     # bfloat16 convolutions are fast on CPUs with bfloat16 units (AMX, AVX512-BF16) only in
     # channels-last layout; the weights and the optimizer stay float32 (mixed precision).
     layout = torch.channels_last if autocast else torch.contiguous_format
