@@ -262,6 +262,7 @@ class SemanticMapTransform(Transform):
         return self._write(tensordict_reset)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
+        self._check_inputs(observation_spec)
         batch = observation_spec.shape
         high = UINT8_SCALE if self.top_down_dtype == torch.uint8 else 1.0
         spec = Bounded(0.0, high, (*batch, *self._out_shape), dtype=self.top_down_dtype)
@@ -276,6 +277,28 @@ class SemanticMapTransform(Transform):
         )
 
     # -- internals -------------------------------------------------------------------------------
+    def _check_inputs(self, observation_spec: Composite) -> None:
+        """Every input key must be in the env's observations: name a missing one and its option.
+
+        Checked when the env's specs are first built, so a wrong key fails at once
+        instead of leaving the map empty.
+        """
+        keys = set(observation_spec.keys(include_nested=True, leaves_only=True))
+        for name, key in self._inputs.items():
+            if key is not None and key not in keys and (key,) not in keys:
+                have = ", ".join(sorted(str(k) for k in keys))
+                hint = (
+                    " (class_index comes from a SegmentationTransform before this one, or set "
+                    "class_index_key=/class_probs_key= to your segmentation)"
+                    if name in ("class_index", "confidence", "class_probs")
+                    else f"; set {name}_key= to the key that holds it"
+                    + (" or None" if name in ("phase", "rgb") else "")
+                )
+                raise KeyError(
+                    f"SemanticMapTransform reads {key!r} ({name}_key) but the env observes no such "
+                    f"entry{hint}; the env observes: {have}"
+                )
+
     def _new_map(self) -> SemanticVoxelMap:
         return SemanticVoxelMap(**self.map_options)
 

@@ -298,3 +298,26 @@ def test_kept_top_down_after_a_partial_reset():
             assert_full_top_downs(env, td, index)
     finally:
         env.close()
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({}, r"'class_index' \(class_index_key\).*SegmentationTransform"),
+        ({"class_index_key": ("privileged", "class_index"), "phase_key": "stage"},
+         r"'stage' \(phase_key\).*set phase_key= to the key that holds it or None"),
+    ],
+)  # fmt: skip
+def test_a_missing_input_key_is_named_when_the_env_is_built(options, match):
+    from torchrl.envs import TransformedEnv
+
+    from envs import RearrangeEnv
+    from mass_rl.transforms import SemanticMapTransform
+
+    env = TransformedEnv(RearrangeEnv(split="val", width=32, height=32, privileged=True),
+                         SemanticMapTransform(**options))  # fmt: skip
+    try:
+        with pytest.raises(KeyError, match=match):
+            env.observation_spec
+    finally:
+        env.close()
