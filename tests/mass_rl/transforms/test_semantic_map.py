@@ -318,6 +318,6 @@ def test_a_missing_input_key_is_named_when_the_env_is_built(options, match):
                          SemanticMapTransform(**options))  # fmt: skip
     try:
         with pytest.raises(KeyError, match=match):
-            env.observation_spec
+            _ = env.observation_spec  # built on first read
     finally:
         env.close()
