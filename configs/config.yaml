@@ -23,6 +23,28 @@ seed: 0
 output_dir: outputs/eval/${agent.name}_${split}
 
 hydra:
+  help:
+    app_name: evaluate.py
+    template: |-
+      evaluate.py: run an agent on benchmark episodes and write their RoomR metrics.
+
+      Usage: python evaluate.py agent=NAME [key=value ...]; rerun with the same output_dir to resume.
+
+      Groups (group=option):
+        agent=expert | random | mass | ppo | sb3_ppo   who acts (configs/agent/<name>.yaml)
+        perception=gt | learned                        agent=mass's segmenter
+        search=random | frontier | learned | oracle    agent=mass's semantic search
+        env=default | easy                             image size, phases, task subset
+
+      Options:
+        split=train|val|test   the split (default val)
+        episodes=N             the first N episodes of the split, in its canonical order
+        output_dir=DIR         episodes.jsonl and summary.json (default outputs/eval/<agent>_<split>)
+        figures=true           agent=mass: a picture per episode
+        agent.checkpoint=FILE  agent=ppo / sb3_ppo: the trained policy
+        seed=N, threads=N      the seed; torch threads per op
+
+      See README.md ("Evaluate an agent").
   job:
     chdir: false
   run:

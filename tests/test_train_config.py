@@ -77,3 +77,19 @@ def test_ppo_presets_pass_their_option_checks():
         algo = OmegaConf.to_container(_cfg(f"algo={preset}").algo, resolve=True)
         PPOSettings.from_options(algo, ignore=tuple(own))
         assert set(own) <= set(algo), preset
+
+
+@pytest.mark.parametrize(
+    ("script", "own", "other"),
+    [("train.py", "algo=ppo", "agent=mass"), ("evaluate.py", "agent=ppo", "algo=")],
+)
+def test_help_says_what_the_entry_point_does_and_lists_its_own_options(script, own, other):
+    import subprocess
+    import sys
+
+    root = Path(__file__).resolve().parents[1]
+    out = subprocess.run(
+        [sys.executable, script, "--help"], cwd=root, capture_output=True, text=True, timeout=120
+    )
+    assert out.returncode == 0 and out.stdout.startswith(f"{script}: ")
+    assert own in out.stdout and other not in out.stdout and "== Config ==" not in out.stdout
