@@ -10,7 +10,8 @@ Prints JSON lines ``{"bench": "ppo_collect", "name", "value", "unit", ...}``:
 - ``ppo_collect_speedup``: ``ppo_frames_per_s_2 / ppo_frames_per_s_1`` (goal >= 1.8);
 - ``async_frames_per_s_2`` and ``async_collect_speedup``: the same with torchrl's
   ``MultiAsyncCollector`` (batches in the order they come, not reproducible; not used
-  for training), for comparison.
+  for training; its workers never wait, so it is not re-seeded between batches), for
+  comparison.
 
 The tasks are the first 4 train tasks of each room type (a task is built once per
 process; a benchmark over all 4000 would time task generation). Each figure is the
@@ -58,7 +59,8 @@ def _rate(collector_class, workers: int, frames: int, rounds: int, env_fn) -> fl
         batches = iter(collector)
         next(batches)  # workers started, tasks of the first episodes built
         for k in range(rounds):
-            collector.set_seed(k)
+            if collector_class is MultiSyncCollector:  # as in training; async workers never wait
+                collector.set_seed(k)
             start = time.perf_counter()
             # An async batch is one worker's: take `workers` of them for the same frames.
             count = sum(
