@@ -146,6 +146,8 @@ def _plot(rows: list[dict], curves: dict[str, list[dict]], out: Path) -> None:
             row["sim_steps"], row["prop_fixed_strict"], yerr=row["prop_fixed_strict_ci68"],
             fmt="o", capsize=4, label=f"{row['name']} ({row['episodes']} val episodes)",
         )  # fmt: skip
+    most = max((row["sim_steps"] or 0) for row in rows)
+    ax.set_xlim(0, 1.08 * most)  # the whole budget axis, from nothing spent
     ax.set_xlabel("simulator steps spent on training")
     ax.set_ylabel("val prop_fixed_strict")
     ax.set_ylim(bottom=0)
