@@ -25,6 +25,7 @@ __all__ = [
     "TopDownMapEncoder",
     "VectorEncoder",
     "actor_critic",
+    "pooled_cnn",
     "recurrent_primer",
 ]
 
@@ -162,18 +163,7 @@ class TopDownMapEncoder(nn.Module):
 
     def __init__(self, channels: int, *, out_features: int = 128):
         super().__init__()
-        self.net = nn.Sequential(
-            nn.Conv2d(channels, 32, 3, stride=2, padding=1),
-            nn.ReLU(),
-            nn.Conv2d(32, 64, 3, stride=2, padding=1),
-            nn.ReLU(),
-            nn.Conv2d(64, 64, 3, stride=2, padding=1),
-            nn.ReLU(),
-            nn.AdaptiveAvgPool2d(4),
-            nn.Flatten(),
-            nn.Linear(64 * 16, out_features),
-            nn.ReLU(),
-        )
+        self.net = pooled_cnn(channels, out_features)
         self.out_features = out_features
 
     def forward(self, top_down: torch.Tensor) -> torch.Tensor:
@@ -181,6 +171,30 @@ class TopDownMapEncoder(nn.Module):
         scale = 255.0 if top_down.dtype == torch.uint8 else 1.0
         flat = top_down.reshape(-1, *top_down.shape[-3:]).float() / scale
         return self.net(flat).reshape(*batch, -1)
+
+
+def pooled_cnn(channels: int, out_features: int) -> nn.Sequential:
+    """Three stride-2 3x3 convolutions, average-pooled to a 4 x 4 grid, and one layer.
+
+    The fixed grid makes one network fit any input from 16 to 1024 pixels a side: the
+    top-down maps here and SB3's images (:class:`baselines.sb3_ppo.RoomFeatures`).
+
+    Examples:
+        >>> pooled_cnn(4, 32)(torch.zeros(2, 4, 48, 64)).shape
+        torch.Size([2, 32])
+    """
+    return nn.Sequential(
+        nn.Conv2d(channels, 32, 3, stride=2, padding=1),
+        nn.ReLU(),
+        nn.Conv2d(32, 64, 3, stride=2, padding=1),
+        nn.ReLU(),
+        nn.Conv2d(64, 64, 3, stride=2, padding=1),
+        nn.ReLU(),
+        nn.AdaptiveAvgPool2d(4),
+        nn.Flatten(),
+        nn.Linear(64 * 16, out_features),
+        nn.ReLU(),
+    )
 
 
 def recurrent_primer(hidden: int) -> TensorDictPrimer:

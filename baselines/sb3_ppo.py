@@ -40,10 +40,10 @@ from stable_baselines3.common.logger import KVWriter, Logger
 from stable_baselines3.common.preprocessing import get_flattened_obs_dim
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecEnv, VecMonitor
-from torch import nn
 from tqdm.auto import tqdm
 
 from baselines.curves import plot_learning_curve
+from baselines.networks import pooled_cnn
 from envs.classes import CLASSES
 from envs.gym_env import GYM_ID
 from envs.sim.actions import ACTIONS
@@ -337,19 +337,7 @@ class RoomFeatures(BaseFeaturesExtractor):
         vector_dim = sum(get_flattened_obs_dim(observation_space[key]) for key in _VECTOR_KEYS)
         super().__init__(observation_space, features_dim=cnn_dim + vector_dim)
         channels = observation_space["rgb"].shape[0] + observation_space["depth"].shape[0]
-        self.cnn = nn.Sequential(
-            nn.Conv2d(channels, 32, 5, stride=2, padding=2),
-            nn.ReLU(),
-            nn.Conv2d(32, 64, 3, stride=2, padding=1),
-            nn.ReLU(),
-            nn.Conv2d(64, 64, 3, stride=2, padding=1),
-            nn.ReLU(),
-            # A fixed 4x4 grid whatever the image size, so one network fits 16 to 1024 pixels.
-            nn.AdaptiveAvgPool2d(4),
-            nn.Flatten(),
-            nn.Linear(64 * 4 * 4, cnn_dim),
-            nn.ReLU(),
-        )
+        self.cnn = pooled_cnn(channels, cnn_dim)
 
     def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
         # SB3 has already scaled rgb to [0, 1] and one-hot encoded phase and held.

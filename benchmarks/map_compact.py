@@ -42,6 +42,7 @@ import statistics
 import time
 
 import torch
+from map_update import NAVIGATION  # benchmarks/ is the script's folder
 from tensordict import TensorDict
 from torchrl.envs import Compose, TransformedEnv
 
@@ -51,16 +52,6 @@ from mass_rl.transforms import ground_truth_map_transform
 from mass_rl.transforms.semantic_map import COMPACT_TOP_DOWN_CLASSES
 
 BENCH = "map_compact"
-NAVIGATION = (
-    "move_ahead",
-    "move_left",
-    "move_right",
-    "move_back",
-    "rotate_left",
-    "rotate_right",
-    "look_up",
-    "look_down",
-)
 WALK, UNSHUFFLE = 40, 20
 ROLLOUT = 2048
 # name -> (top_down_dtype, top_down_classes)
