@@ -367,10 +367,9 @@ class PPOAgent:
     def __init__(
         self, *, checkpoint: Path | str, sim: Any, deterministic: bool = False, seed: int = 0
     ):
-        from envs.torchrl_env import observation_tensors
-
         self.modules, extra = load_ppo_policy(Path(checkpoint))
-        size = sim.observation_fields()["rgb"].shape[:2]
+        self._fields = sim.observation_fields()
+        size = self._fields["rgb"].shape[:2]
         if tuple(size) != (extra["height"], extra["width"]):
             raise ValueError(
                 f"{checkpoint} was trained on {extra['width']}x{extra['height']} images but the "
@@ -381,8 +380,6 @@ class PPOAgent:
         # The map is kept as in training: the same transforms, fed the same frames.
         options = extra.get("map_options")
         self._map = Compose(*map_transforms(**options)) if options else None
-        self._fields = sim.observation_fields()
-        self._to_tensors = observation_tensors
         self.deterministic = bool(deterministic)
         self._generator = torch.Generator().manual_seed(int(seed))
         self._state: TensorDict | None = None
@@ -394,7 +391,9 @@ class PPOAgent:
     @torch.no_grad()
     def act(self, obs: Mapping) -> int:
         """The action index for the simulator's observation ``obs``."""
-        td = TensorDict(self._to_tensors(obs, self._fields), batch_size=())
+        from envs.torchrl_env import observation_tensors
+
+        td = TensorDict(observation_tensors(obs, self._fields), batch_size=())
         if self._map is not None:  # a Transform's own hooks: reset at the episode's first frame
             td = self._map._reset(None, td) if self._state is None else self._map._call(td)
         td["is_init"] = torch.tensor([self._state is None])
