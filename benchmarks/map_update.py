@@ -16,7 +16,14 @@ Prints JSON lines ``{"bench": "map_update", "name", "value", "unit", ...}``:
   ``map_bytes_fraction``: their ratio;
 - ``carve_ms_per_frame``: the update with ``carve_free_space=True``;
 - ``top_down_ms``: one 0.25 m top-down query of the final map (the map
-  Transform makes one per step).
+  Transform makes one per step);
+- ``transform_fps_without_map`` and ``transform_fps_with_map``: steps per second
+  of the torchrl ``RearrangeEnv`` (same resolution, privileged, random actions
+  seeded per round) without and with ``ground_truth_map_transform()``, run at
+  torch's default intra-op thread count (a user's script that never calls
+  ``torch.set_num_threads``; the Transform scopes its own work to one thread);
+  ``transform_fps_ratio``: with over without. Measured first, before the rest
+  of the run sets one thread.
 
 The walkthrough drives ``envs.RearrangeSim(width=224, height=224,
 privileged=True)`` on the first val task with seeded random navigation
@@ -45,9 +52,11 @@ import time
 import numpy as np
 import torch
 from _cli import recorder, run_main  # benchmarks/ is the script's folder
+from torchrl.envs import TransformedEnv
 
-from envs import CLASSES, RearrangeSim, split_tasks
+from envs import CLASSES, RearrangeEnv, RearrangeSim, split_tasks
 from mass_rl.mapping import SemanticVoxelMap, VoxelGrid, backproject_depth
+from mass_rl.transforms import ground_truth_map_transform
 
 BENCH = "map_update"
 NAVIGATION = (
@@ -61,6 +70,7 @@ NAVIGATION = (
     "look_down",
 )
 WARMUP = 10  # untimed frames before the first round (caches, allocator)
+ENV_STEPS = {True: 60, False: 200}  # transform_fps steps per round, by --quick
 
 
 class DenseMap:
@@ -200,6 +210,40 @@ def _top_down_ms(vmap: SemanticVoxelMap, repeats: int = 20) -> float:
     return (time.perf_counter() - start) / repeats * 1e3
 
 
+def _env_fps(env, *, steps: int, seed: int) -> float:
+    """Steps per second of ``env`` over a seeded random rollout (resets included)."""
+    torch.manual_seed(seed)
+    env.set_seed(seed)
+    start = time.perf_counter()
+    env.rollout(steps, break_when_any_done=False)
+    return steps / (time.perf_counter() - start)
+
+
+def transform_fps(*, quick: bool, seed: int, width: int, height: int) -> dict[str, list[float]]:
+    """Env steps per second without and with the map Transform, per round, alternating.
+
+    Runs at whatever thread count torch has (the caller's default): that is the point.
+    """
+    task = split_tasks("val")[0]
+    plain = RearrangeEnv(tasks=[task], width=width, height=height, privileged=True)
+    mapped = TransformedEnv(
+        RearrangeEnv(tasks=[task], width=width, height=height, privileged=True),
+        ground_truth_map_transform(),
+    )
+    fps: dict[str, list[float]] = {"without_map": [], "with_map": []}
+    try:
+        for env in (plain, mapped):  # warm-up: the first frames load kernels and caches
+            _env_fps(env, steps=WARMUP, seed=seed)
+        for r in range(1 if quick else 5):
+            order = [("without_map", plain), ("with_map", mapped)]
+            for name, env in order if r % 2 == 0 else order[::-1]:
+                fps[name].append(_env_fps(env, steps=ENV_STEPS[quick], seed=seed + r))
+    finally:
+        plain.close()
+        mapped.close()
+    return fps
+
+
 def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
     """Render the walkthrough, time both maps on it, and return the JSON records.
 
@@ -217,6 +261,8 @@ def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
         >>> [r["name"] for r in records][:3]  # doctest: +SKIP
         ['ms_per_frame', 'dense_ms_per_frame', 'speedup_vs_dense']
     """
+    default_threads = torch.get_num_threads()
+    env_fps = transform_fps(quick=quick, seed=seed, width=width, height=height)
     torch.set_num_threads(1)
     rounds = 1 if quick else 5
     frames = walkthrough(seed=seed, width=width, height=height)
@@ -280,6 +326,30 @@ def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
             round(statistics.median(carve_ms), 3),
             "ms",
             per_round=[round(v, 3) for v in carve_ms],
+        ),
+        *_fps_records(record, env_fps, threads=default_threads),
+    ]
+
+
+def _fps_records(record, fps: dict[str, list[float]], *, threads: int) -> list[dict]:
+    """The ``transform_fps`` lines: medians over rounds, at the default thread count."""
+    median = {name: statistics.median(values) for name, values in fps.items()}
+    return [
+        *(
+            record(
+                f"transform_fps_{name}",
+                round(median[name], 2),
+                "steps/s",
+                per_round=[round(v, 2) for v in values],
+                torch_threads=threads,
+            )
+            for name, values in fps.items()
+        ),
+        record(
+            "transform_fps_ratio",
+            round(median["with_map"] / median["without_map"], 3),
+            "ratio",
+            torch_threads=threads,
         ),
     ]
 

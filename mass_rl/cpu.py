@@ -7,13 +7,21 @@ compared blindly.
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import platform
+from collections.abc import Iterator
 from pathlib import Path
 
 import torch
 
-__all__ = ["RELEVANT_FLAGS", "cpu_description", "cpu_flags", "has_native_bfloat16"]
+__all__ = [
+    "RELEVANT_FLAGS",
+    "cpu_description",
+    "cpu_flags",
+    "has_native_bfloat16",
+    "intra_op_threads",
+]
 
 #: The instruction-set flags the project's speed depends on.
 RELEVANT_FLAGS = ("avx2", "avx512f", "avx512_bf16", "amx_bf16", "amx_tile")
@@ -71,3 +79,35 @@ def cpu_description() -> dict[str, object]:
         "cpu_capability": torch.backends.cpu.get_cpu_capability(),
         "cpu_flags": [flag for flag in RELEVANT_FLAGS if flag in flags],
     }
+
+
+@contextlib.contextmanager
+def intra_op_threads(threads: int) -> Iterator[None]:
+    """Run a block with torch's intra-op thread count set to ``threads``, then restore it.
+
+    For per-step work on small tensors, whose speed must not depend on what the
+    caller set: at two threads on a loaded 2-core machine the map Transform's
+    top-down took 316 ms against 15-18 ms at one. Switching costs about 0.4 us.
+
+    Args:
+        threads: the intra-op threads inside the block (at least 1).
+
+    Raises:
+        ValueError: for fewer than one thread.
+
+    Examples:
+        >>> before = torch.get_num_threads()
+        >>> with intra_op_threads(1):
+        ...     torch.get_num_threads()
+        1
+        >>> torch.get_num_threads() == before
+        True
+    """
+    if int(threads) < 1:
+        raise ValueError(f"threads must be at least 1, got {threads!r}")
+    before = torch.get_num_threads()
+    torch.set_num_threads(int(threads))
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)

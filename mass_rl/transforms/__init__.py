@@ -3,6 +3,7 @@
 from mass_rl.transforms.semantic_map import (
     COMPACT_TOP_DOWN_CLASSES,
     PHASE_NAMES,
+    PIXEL_CENTERS,
     TOP_DOWN_DTYPES,
     SemanticMapTransform,
     ground_truth_map_transform,
@@ -11,6 +12,7 @@ from mass_rl.transforms.semantic_map import (
 __all__ = [
     "COMPACT_TOP_DOWN_CLASSES",
     "PHASE_NAMES",
+    "PIXEL_CENTERS",
     "TOP_DOWN_DTYPES",
     "SemanticMapTransform",
     "ground_truth_map_transform",

@@ -15,6 +15,7 @@ bytes a frame, 2.2 GB for a 2048-frame rollout). ``top_down_dtype`` and
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -25,11 +26,13 @@ from torchrl.data import Bounded, Composite
 from torchrl.envs.transforms import Transform
 
 from envs.classes import CLASS_INDEX, CLASSES, OPENABLE_TYPES, PICKUPABLE_TYPES
+from mass_rl.cpu import intra_op_threads
 from mass_rl.mapping import SemanticVoxelMap
 
 __all__ = [
     "COMPACT_TOP_DOWN_CLASSES",
     "PHASE_NAMES",
+    "PIXEL_CENTERS",
     "TOP_DOWN_DTYPES",
     "SemanticMapTransform",
     "ground_truth_map_transform",
@@ -44,6 +47,13 @@ TOP_DOWN_DTYPES: dict[str, torch.dtype] = {
     "uint8": torch.uint8,
 }
 UINT8_SCALE = 255.0
+
+# Where ``K`` puts pixel (u, v)'s centre. "integer": at (u, v), the project's convention
+# (a centred camera has cx = (W - 1) / 2). "half_integer": at (u + 0.5, v + 0.5), the image
+# corner being the origin (cx = W / 2), as many graphics pipelines and calibration files
+# write K; the Transform then shifts cx and cy by -0.5 before mapping. The value is what
+# K's principal point loses to reach the project's convention.
+PIXEL_CENTERS: dict[str, float] = {"integer": 0.0, "half_integer": 0.5}
 
 # The classes that matter to the rearrangement policy: "structure" (the walls; the floor
 # layer lies below the top-down's height band, and the map has no free-space class), then
@@ -81,6 +91,18 @@ class SemanticMapTransform(Transform):
     ``top_down(cells=...)``, the same max over the same voxels as a full
     ``top_down``: the output equals it bit for bit.
 
+    The per-step work runs at ``threads`` intra-op threads whatever the caller's
+    torch setting (restored afterwards): its tensors are small, and at two threads
+    on a loaded 2-core machine a top-down took 316 ms against 15-18 ms at one
+    (``benchmarks/map_update.py`` measures ``transform_fps`` at the default count).
+
+    ``K`` must put pixel ``(u, v)``'s centre at ``(u, v)`` (a centred camera has
+    ``cx = (W - 1) / 2``; see :mod:`mass_rl.mapping.projection`). For a ``K`` with
+    centres at ``(u + 0.5, v + 0.5)`` (``cx = W / 2``) set
+    ``pixel_centers="half_integer"``: read with the wrong convention, 2-8% of the
+    voxels land one layer off. A frame whose points all fall outside the map's grid
+    (a pose not relative to the episode start, a grid too small) warns once.
+
     Args:
         depth_key: keyword-only; planar depth ``(H, W)``, metres.
         intrinsics_key: keyword-only; the 3x3 ``K``.
@@ -111,12 +133,17 @@ class SemanticMapTransform(Transform):
             channels to output, in this order (e.g. :data:`COMPACT_TOP_DOWN_CLASSES`);
             ``None`` (default): every class, channel ``c`` being ``envs.CLASSES[c]``.
             Needs maps of ``len(envs.CLASSES)`` classes (the default ``num_classes``).
+        pixel_centers: keyword-only; the convention of ``K``, one of
+            :data:`PIXEL_CENTERS`: ``"integer"`` (default, the project's) or
+            ``"half_integer"``.
+        threads: keyword-only; torch intra-op threads of the per-step work (default 1).
 
     Raises:
         ValueError: when the class inputs are missing or doubly given, for an
-            unknown ``top_down_dtype`` or class name (the message lists the valid
-            ones), for repeated or no class names, or for ``top_down_classes``
-            with a ``num_classes`` other than ``len(envs.CLASSES)``.
+            unknown ``top_down_dtype``, class name or ``pixel_centers`` (the message
+            lists the valid ones), for repeated or no class names, for
+            ``top_down_classes`` with a ``num_classes`` other than
+            ``len(envs.CLASSES)``, or for fewer than one thread.
         TypeError: when ``top_down_classes`` is a single string, not a sequence of names.
 
     Examples:
@@ -155,6 +182,8 @@ class SemanticMapTransform(Transform):
         map_options: Mapping[str, Any] | None = None,
         top_down_dtype: str | torch.dtype = "float32",
         top_down_classes: Sequence[str] | None = None,
+        pixel_centers: str = "integer",
+        threads: int = 1,
     ):
         # The output options first: they need no map, and a typo should fail before any work.
         dtype, classes = _checked_dtype(top_down_dtype), _checked_classes(top_down_classes)
@@ -165,6 +194,13 @@ class SemanticMapTransform(Transform):
             )
         if confidence_key is not None and class_index_key is None:
             raise ValueError("confidence_key goes with class_index_key, not class_probs_key")
+        if pixel_centers not in PIXEL_CENTERS:
+            raise ValueError(
+                f"pixel_centers must be one of {', '.join(map(repr, PIXEL_CENTERS))}, "
+                f"got {pixel_centers!r}"
+            )
+        if int(threads) < 1:
+            raise ValueError(f"threads must be at least 1, got {threads!r}")
         self._inputs = {
             "depth": depth_key,
             "intrinsics": intrinsics_key,
@@ -187,6 +223,9 @@ class SemanticMapTransform(Transform):
         self.both_phases = bool(both_phases)
         self.top_down_dtype = dtype
         self.top_down_classes = classes
+        self.pixel_centers = pixel_centers
+        self.threads = int(threads)
+        self._warned_outside_grid = False
         probe = self._new_map()  # validates the options and gives the output shape
         self._top_down_shape = tuple(self._top_down(probe).shape)
         # The output channels: None for all of them (a plain copy, the default's old path).
@@ -242,9 +281,10 @@ class SemanticMapTransform(Transform):
     def _call(self, next_tensordict: TensorDictBase) -> TensorDictBase:
         frames = _frames(next_tensordict)
         self._ensure_envs(len(frames))
-        for index, frame in enumerate(frames):
-            self._fuse(index, frame)
-        return self._write(next_tensordict)
+        with intra_op_threads(self.threads):
+            for index, frame in enumerate(frames):
+                self._fuse(index, frame)
+            return self._write(next_tensordict)
 
     def _reset(
         self, tensordict: TensorDictBase | None, tensordict_reset: TensorDictBase
@@ -254,12 +294,13 @@ class SemanticMapTransform(Transform):
         self._ensure_envs(n)
         reset = None if tensordict is None else tensordict.get("_reset", None)
         mask = torch.ones(n, dtype=torch.bool) if reset is None else reset.reshape(n, -1).any(-1)
-        for index in mask.nonzero().flatten().tolist():
-            for vmap, plan in zip(self._maps[index], self._plans[index], strict=True):
-                vmap.clear()
-                plan.zero_()  # the top-down map of an empty map
-            self._fuse(index, frames[index])
-        return self._write(tensordict_reset)
+        with intra_op_threads(self.threads):
+            for index in mask.nonzero().flatten().tolist():
+                for vmap, plan in zip(self._maps[index], self._plans[index], strict=True):
+                    vmap.clear()
+                    plan.zero_()  # the top-down map of an empty map
+                self._fuse(index, frames[index])
+            return self._write(tensordict_reset)
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         self._check_inputs(observation_spec)
@@ -321,21 +362,51 @@ class SemanticMapTransform(Transform):
         phase = self._phase_of(frame)
         vmap = self._maps[index][phase]
         get = {name: None if key is None else frame.get(key) for name, key in self._inputs.items()}
-        vmap.update(
+        observed = vmap.update(
             get["depth"],
-            get["intrinsics"],
+            self._intrinsics(get["intrinsics"]),
             get["pose"],
             class_index=get["class_index"],
             confidence=get["confidence"],
             class_probs=get["class_probs"],
             rgb=get["rgb"],
         )
+        if not observed:
+            self._warn_if_outside_grid(vmap, get["depth"], get["pose"])
         # Only the cells of the columns this frame touched can have changed (touched_columns
         # covers carving's decays and deletions too): recompute those, keep the rest.
         cells = vmap.column_cells(vmap.touched_columns(), cell_size=self.cell_size)
         plan = self._plans[index][phase].view(vmap.num_classes, -1)
         plan[:, cells] = vmap.top_down(cell_size=self.cell_size, z_range=self.z_range, cells=cells)
         self._phases[index] = phase
+
+    def _intrinsics(self, k: torch.Tensor) -> torch.Tensor:
+        """``K`` in the project's pixel-centre convention (see :data:`PIXEL_CENTERS`)."""
+        shift = PIXEL_CENTERS[self.pixel_centers]
+        if not shift:
+            return k
+        k = k.clone()
+        k[..., :2, 2] -= shift
+        return k
+
+    def _warn_if_outside_grid(
+        self, vmap: SemanticVoxelMap, depth: torch.Tensor, pose: torch.Tensor
+    ) -> None:
+        """Warn (once) when a frame with usable depth put no point in the grid."""
+        if self._warned_outside_grid:
+            return
+        usable = torch.as_tensor(depth)
+        if not ((usable > 0) & (usable <= vmap.max_range)).any():
+            return  # nothing to map: not the grid's fault
+        self._warned_outside_grid = True
+        warnings.warn(
+            f"SemanticMapTransform: a frame's points all fall outside the map's grid "
+            f"(pose {[round(float(v), 3) for v in torch.as_tensor(pose).reshape(-1)]}, grid "
+            f"{vmap.grid}); the pose must be relative to the episode start (pose_key), or "
+            "give map_options={'grid': VoxelGrid(...)} covering the scene. Warned once.",
+            RuntimeWarning,
+            stacklevel=2,
+        )
 
     def _phase_of(self, frame: TensorDictBase) -> int:
         key = self._inputs["phase"]

@@ -148,6 +148,9 @@ class FloorAndBoxEnv(EnvBase):
         self.reward_spec = Unbounded((1,))
         self.x = 0.0
 
+    # Where K puts the principal point beyond the project's convention (0: cx = (W - 1) / 2).
+    K_SHIFT = 0.0
+
     def _frame(self) -> TensorDict:
         cx, cy = (self.W - 1) / 2, (self.H - 1) / 2
         v, u = torch.meshgrid(torch.arange(self.H), torch.arange(self.W), indexing="ij")
@@ -157,7 +160,8 @@ class FloorAndBoxEnv(EnvBase):
         y = -(u - cx) / self.F * depth_top
         on_box = (x >= 0.2) & (x <= 0.6) & (y.abs() <= 0.2)
         depth = torch.where(on_box, depth_top, self.HEIGHT).float()
-        k = torch.tensor([[self.F, 0, cx], [0, self.F, cy], [0, 0, 1]])
+        shift = self.K_SHIFT
+        k = torch.tensor([[self.F, 0, cx + shift], [0, self.F, cy + shift], [0, 0, 1]])
         cam = torch.tensor([self.x, 0.0, self.HEIGHT, 0.0, math.pi / 2])
         labels = torch.where(on_box, self.BOX, 0)
         return TensorDict(z=depth, K=k, cam=cam, labels=labels)
@@ -209,6 +213,53 @@ class TestForeignEnv:
         assert cells[:, 1].min() >= -0.25 and cells[:, 1].max() <= 0.2
 
 
+class HalfIntegerFloorAndBoxEnv(FloorAndBoxEnv):
+    """The same camera, its ``K`` written with pixel centres at ``u + 0.5`` (cx = W / 2)."""
+
+    K_SHIFT = 0.5
+
+
+def box_voxels(env_cls, **options) -> torch.Tensor:
+    env = TransformedEnv(env_cls(), foreign_transform(**options))
+    env.rollout(3)
+    return env.transform.voxel_map(0, 0).class_voxels(FloorAndBoxEnv.BOX)
+
+
+class TestForeignConventions:
+    def test_half_integer_pixel_centres_map_like_integer_ones(self):
+        reference = box_voxels(FloorAndBoxEnv)
+        assert torch.equal(box_voxels(HalfIntegerFloorAndBoxEnv, pixel_centers="half_integer"),
+                           reference)  # fmt: skip
+        # Read with the wrong convention, the same frames give other voxels.
+        assert not torch.equal(box_voxels(HalfIntegerFloorAndBoxEnv), reference)
+
+    def test_frames_outside_the_grid_warn_once(self):
+        far = VoxelGrid(lower=(100.0, 100.0, 0.0), shape=(20, 20, 20))
+        env = TransformedEnv(FloorAndBoxEnv(), foreign_transform(map_options={"grid": far}))
+        with pytest.warns(RuntimeWarning, match="outside the map's grid") as caught:
+            env.rollout(3)
+        assert len([w for w in caught if "outside the map's grid" in str(w.message)]) == 1
+
+    def test_per_step_work_runs_at_one_thread_and_restores_the_callers(self, monkeypatch):
+        from mass_rl.mapping import SemanticVoxelMap
+
+        seen, update = [], SemanticVoxelMap.update
+
+        def recording_update(self, *args, **kwargs):
+            seen.append(torch.get_num_threads())
+            return update(self, *args, **kwargs)
+
+        monkeypatch.setattr(SemanticVoxelMap, "update", recording_update)
+        before = torch.get_num_threads()
+        torch.set_num_threads(2)
+        try:
+            TransformedEnv(FloorAndBoxEnv(), foreign_transform()).rollout(3)
+            assert torch.get_num_threads() == 2
+        finally:
+            torch.set_num_threads(before)
+        assert seen == [1] * 4  # the reset's frame and three steps'
+
+
 class TestBadInput:
     @pytest.mark.parametrize(
         ("options", "match"),
@@ -219,6 +270,17 @@ class TestBadInput:
         ],
     )
     def test_class_inputs(self, options, match):
+        with pytest.raises(ValueError, match=match):
+            SemanticMapTransform(**options)
+
+    @pytest.mark.parametrize(
+        ("options", "match"),
+        [
+            ({"pixel_centers": "opencv"}, "'integer', 'half_integer'"),
+            ({"threads": 0}, "at least 1"),
+        ],
+    )
+    def test_bad_pixel_centers_and_threads(self, options, match):
         with pytest.raises(ValueError, match=match):
             SemanticMapTransform(**options)
 
