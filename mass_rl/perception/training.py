@@ -28,7 +28,13 @@ from mass_rl.perception.model import SegmentationNet, pixel_heights
 
 _log = logging.getLogger(__name__)
 
-__all__ = ["CropSampler", "evaluate_segmenter", "soft_dice_loss", "train_segmentation"]
+__all__ = [
+    "CropSampler",
+    "evaluate_segmenter",
+    "segmentation_step",
+    "soft_dice_loss",
+    "train_segmentation",
+]
 
 
 def train_segmentation(
@@ -318,28 +324,22 @@ def _train_steps(
     dice_weight = float(cfg.get("dice_weight", 0.0))
     precision = resolve_precision(cfg.get("precision", "float32"))
     _log.info("segmentation training in %s (precision=%s)", precision, cfg.get("precision"))
-    autocast = _autocast_dtype(precision)
-    # bfloat16 convolutions are fast on CPUs with bfloat16 units (AMX, AVX512-BF16) only in
-    # channels-last layout; the weights and the optimizer stay float32 (mixed precision).
-    layout = torch.channels_last if autocast else torch.contiguous_format
-    net.to(memory_format=layout)
     bar = tqdm(
         total=steps, initial=done, desc="segmentation training", unit="step", disable=not progress
     )
     total = 0.0
     for step in range(done, steps):
         inputs, label = sampler.batch(step=step, size=size)
-        with torch.autocast("cpu", dtype=autocast, enabled=autocast is not None):
-            logits = net(inputs.contiguous(memory_format=layout))
-        target, log_probs = net.targets(label), logits.float().log_softmax(1)
-        loss = F.nll_loss(log_probs, target, weight=weights)  # the cross-entropy
-        if dice_weight:
-            loss = loss + dice_weight * soft_dice_loss(log_probs, target)
-        optimizer.zero_grad(set_to_none=True)
-        loss.backward()
-        optimizer.step()
+        total += segmentation_step(
+            net,
+            optimizer,
+            inputs,
+            label,
+            precision=precision,
+            weights=weights,
+            dice_weight=dice_weight,
+        )
         scheduler.step()
-        total += loss.item()
         bar.update(1)
         if (step + 1) % every == 0 or step + 1 == steps:
             bar.set_postfix(loss=f"{total / (step % every + 1):.3f}")
@@ -356,6 +356,48 @@ def _train_steps(
             )
             total = 0.0
     bar.close()
+
+
+def segmentation_step(
+    net: SegmentationNet,
+    optimizer: torch.optim.Optimizer,
+    inputs: torch.Tensor,
+    label: torch.Tensor,
+    *,
+    precision: str = "float32",
+    weights: torch.Tensor | None = None,
+    dice_weight: float = 0.0,
+) -> float:
+    """One optimizer step of the segmenter on a batch (the training loop's and the benchmark's).
+
+    Args:
+        net: the network, in train mode.
+        optimizer: its optimizer.
+        inputs: ``(B, C_in, H, W)`` network inputs.
+        label: ``(B, H, W)`` class labels.
+        precision: keyword-only; ``float32``, ``bfloat16`` or ``auto`` (:func:`resolve_precision`).
+        weights: keyword-only; per-class cross-entropy weights, or None.
+        dice_weight: keyword-only; weight of the soft Dice loss (0: none).
+
+    Returns:
+        The batch's loss.
+    """
+    autocast = _autocast_dtype(precision)
+    # bfloat16 convolutions are fast on CPUs with bfloat16 units (AMX, AVX512-BF16) only in
+    # channels-last layout; the weights and the optimizer stay float32 (mixed precision).
+    # (net.to is a no-op when the layout is already the one asked for.)
+    layout = torch.channels_last if autocast else torch.contiguous_format
+    net.to(memory_format=layout)
+    with torch.autocast("cpu", dtype=autocast, enabled=autocast is not None):
+        logits = net(inputs.contiguous(memory_format=layout))
+    target, log_probs = net.targets(label), logits.float().log_softmax(1)
+    loss = F.nll_loss(log_probs, target, weight=weights)  # the cross-entropy
+    if dice_weight:
+        loss = loss + dice_weight * soft_dice_loss(log_probs, target)
+    optimizer.zero_grad(set_to_none=True)
+    loss.backward()
+    optimizer.step()
+    return loss.item()
 
 
 def soft_dice_loss(log_probs: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
