@@ -14,6 +14,7 @@ import numpy as np
 
 from envs import metrics as M
 from envs.classes import CLASS_INDEX, CLASSES
+from envs.poses import ObjectPose
 from envs.sim.actions import ACTIONS, action_index
 from envs.sim.camera import FAR, Camera
 from envs.sim.world import CAMERA_HEIGHTS, RENDERERS, VISIBILITY_DISTANCE, AgentPose, World
@@ -155,6 +156,49 @@ class RearrangeSim:
         changed = set(ep.task.changed)
         walkthrough, unshuffle = (len(changed & seen) for seen in ep.seen_by_phase)
         return walkthrough, unshuffle
+
+    def goal_poses(self) -> list[ObjectPose]:
+        """Ground truth: every scored object's goal pose (the walkthrough's room).
+
+        Pickupables then openables, the order of :meth:`start_poses`,
+        :meth:`current_poses` and ``envs.metrics``. For evaluation, training labels
+        and oracles only; agents must not read it.
+
+        Raises:
+            RuntimeError: before the first reset.
+
+        Examples:
+            >>> from envs import split_tasks
+            >>> sim = RearrangeSim(width=32, height=32)
+            >>> task = split_tasks("val")[0].make()
+            >>> _ = sim.reset(task)
+            >>> [p.name for p in sim.goal_poses()] == [p.name for p in sim.start_poses()]
+            True
+            >>> sim.close()
+        """
+        return list(self._require_episode().task.goal_poses)
+
+    def start_poses(self) -> list[ObjectPose]:
+        """Ground truth: every scored object's pose at the unshuffle's start (the shuffled room).
+
+        As the simulator placed them once the unshuffle began; before that, the task's.
+
+        Raises:
+            RuntimeError: before the first reset.
+        """
+        ep = self._require_episode()
+        return list(ep.start_poses if ep.phase else ep.task.start_poses)
+
+    def current_poses(self) -> list[ObjectPose]:
+        """Ground truth: every scored object's pose now; a held object is at the hand.
+
+        Raises:
+            RuntimeError: before the first reset.
+        """
+        self._require_episode()
+        agent = self._episode.agent
+        hand = agent.eye() + 0.4 * np.array([math.cos(agent.yaw), math.sin(agent.yaw), 0.0])
+        return self.world.poses(hand=hand - (0, 0, 0.2))
 
     @property
     def steps_per_phase(self) -> tuple[int, int]:
@@ -340,7 +384,7 @@ class RearrangeSim:
         )
         if near and seen.any():
             world.place(index, goal)
-            return M.poses_equal(self._goal_poses()[index], world.object_pose(index))
+            return M.poses_equal(self._episode.task.goal_poses[index], world.object_pose(index))
         world.place(index, world.drop_point(agent, index))
         return False
 
@@ -384,7 +428,7 @@ class RearrangeSim:
         ep.phase = 1
         ep.agent = AgentPose(*task.start_cell, task.start_yaw_index)
         ep.start_poses = world.poses()
-        ep.energy = M.total_energy(self._goal_poses(), ep.start_poses)
+        ep.energy = M.total_energy(self.goal_poses(), ep.start_poses)
         rng = np.random.default_rng(task.seed)
         ep.toggles = {}
         for f in world.openables:
@@ -398,21 +442,13 @@ class RearrangeSim:
     def _scored_names(self) -> list[str]:
         return [o.name for o in self.world.objects] + [f.name for f in self.world.openables]
 
-    def _goal_poses(self):
-        return self._episode.task.goal_poses
-
-    def _hand(self) -> np.ndarray:
-        agent = self._episode.agent
-        eye = agent.eye()
-        return eye + 0.4 * np.array([math.cos(agent.yaw), math.sin(agent.yaw), 0.0]) - (0, 0, 0.2)
-
     def _reward_after(self, name: str, phase_over: bool) -> float:
         ep = self._episode
         if ep.phase == 0:
             return self._walkthrough_reward(name)
         reward = 0.0
         if name.startswith(("pickup_", "drop_", "open_")):
-            energy = M.total_energy(self._goal_poses(), self.world.poses(hand=self._hand()))
+            energy = M.total_energy(self.goal_poses(), self.current_poses())
             reward, ep.energy = ep.energy - energy, energy
         if phase_over:
             reward -= ep.energy
@@ -441,8 +477,7 @@ class RearrangeSim:
 
     def _final_metrics(self) -> dict[str, float]:
         ep = self._episode
-        end = self.world.poses(hand=self._hand())
-        metrics = M.rearrangement_metrics(self._goal_poses(), ep.start_poses, end)
+        metrics = M.rearrangement_metrics(self.goal_poses(), ep.start_poses, self.current_poses())
         seen = M.changed_seen_metrics(ep.seen_by_phase, changed=ep.task.changed)
         return {**metrics, **ep.walkthrough_metrics, **seen}
 

@@ -73,6 +73,11 @@ class Task:
         """Scored goal poses: pickupables then openables, the simulator's order."""
         return _poses(self.scene, self.goal_placements, self.goal_openness)
 
+    @cached_property
+    def start_poses(self) -> list[ObjectPose]:
+        """Scored poses at the unshuffle's start (the shuffled room), in goal_poses' order."""
+        return _poses(self.scene, self.start_placements, self.start_openness)
+
     @property
     def changed(self) -> tuple[str, ...]:
         return self.moved + self.opened
@@ -199,7 +204,7 @@ def _changed_openness(value: float, rng: np.random.Generator) -> float:
 
 def _valid(task: Task, world: World) -> bool:
     scene = task.scene
-    start = _poses(scene, task.start_placements, task.start_openness)
+    start = task.start_poses
     if sorted(M.misplaced_names(task.goal_poses, start)) != sorted(task.changed):
         return False
     names = [o.name for o in scene.objects]

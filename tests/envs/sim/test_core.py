@@ -496,6 +496,24 @@ class TestPhases:
         assert world.placements == list(task.start_placements)
         assert world.openness == dict(task.start_openness)
 
+    def test_object_poses_api(self):
+        s = RearrangeSim(width=32, height=32)
+        try:
+            with pytest.raises(RuntimeError, match="reset"):
+                s.goal_poses()
+            task = make_task("kitchen", 0, 11)
+            s.reset(task)
+            assert s.goal_poses() == task.goal_poses and s.start_poses() == task.start_poses
+            changed = sorted(task.changed)
+            assert sorted(M.misplaced_names(s.goal_poses(), s.start_poses())) == changed
+            assert M.misplaced_names(s.goal_poses(), s.current_poses()) == []  # the goal room
+            s.step("done")
+            assert sorted(M.misplaced_names(s.goal_poses(), s.current_poses())) == changed
+            assert [q.name for q in s.start_poses()] == [q.name for q in task.start_poses]
+            assert M.misplaced_names(s.start_poses(), s.current_poses()) == []
+        finally:
+            s.close()
+
     def test_budget_ends_each_phase(self):
         s = RearrangeSim(width=32, height=32, max_steps=(3, 4))
         try:
