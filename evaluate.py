@@ -6,13 +6,22 @@ Usage::
     python evaluate.py agent=mass perception=gt search=oracle split=val episodes=100
 
 With ``figures=true``, agents with maps (``agent=mass``) also get a picture per
-episode in ``output_dir/figures/``: both maps, the matched instances and the
-disagreements as arrows.
+episode in ``output_dir/figures/``: both maps, the matched instances, the
+disagreements as arrows beside the true changes, and the episode's metrics.
+With ``video=true``, every episode is filmed into ``output_dir/videos/`` (MP4,
+a frame per step: RGB and depth, beside the map as it grows for ``agent=mass``).
 
 ``agent=mass`` (:class:`mass_rl.agent.MassAgent`) takes its segmenter from
 the ``perception`` group (``gt``: ground truth, privileged; ``learned``: the
 shipped checkpoint) and its exploration from the ``search`` group
 (``random``, ``frontier``, ``oracle``: ground-truth targets, privileged).
+
+Only configurations that need ground truth (``agent=expert``, ``perception=gt``,
+``search=oracle``) get a simulator built with ``privileged=True``, and the task.
+Every other one runs on a simulator built with ``privileged=False``, and its
+agent's builder gets neither that simulator (only its :class:`PublicSim`) nor
+the task. Scores that need ground truth (``disagreement_precision``, ...) are
+computed here, from the task, after each episode: no agent holds ground truth.
 
 Writes ``output_dir/episodes.jsonl`` (one record per episode) and
 ``output_dir/summary.json`` (``{"episodes": N, "metrics": {name: {"mean": m,
@@ -24,6 +33,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import logging
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -33,6 +43,7 @@ import hydra
 import torch
 from omegaconf import DictConfig, OmegaConf
 
+from envs.cli import ConfigError, exit_on_config_error
 from mass_rl.evaluation import (
     EpisodeStore,
     evaluate,
@@ -43,13 +54,22 @@ from mass_rl.evaluation import (
     write_json_atomic,
 )
 
-__all__ = ["AGENTS", "SPLITS", "AgentSpec", "ConfigError", "episode_seed", "run", "validate_config"]
+__all__ = [
+    "AGENTS",
+    "SPLITS",
+    "AgentSpec",
+    "ConfigError",
+    "PublicSim",
+    "episode_seed",
+    "run",
+    "validate_config",
+]
 
 SPLITS: tuple[str, ...] = ("train", "val", "test")
-
-
-class ConfigError(ValueError):
-    """An invalid evaluation config; ``main`` turns it into a clean exit."""
+# Status lines (what runs, what resumes) go to this logger; Hydra shows INFO on the console
+# and in its run log (``hydra/job_logging=disabled`` silences it). The table is the output.
+_log = logging.getLogger("evaluate")
+CUSTOM_SPLIT = "custom"  # split=custom: the tasks of the config's ``tasks`` group
 
 
 @dataclass(frozen=True)
@@ -58,18 +78,73 @@ class AgentSpec:
 
     Args:
         build: ``build(sim, task, key, agent_cfg) -> agent``, called once per
-            episode.
+            episode. Unless the config is privileged, ``sim`` is the
+            simulator's :class:`PublicSim` and ``task`` is ``None``.
         privileged: whether the agent reads ground-truth simulator state (the
-            simulator is then built with ``privileged=True``), or a function
-            of the agent config that says so.
+            simulator is then built with ``privileged=True``, and ``build``
+            gets it and the task), or a function of the agent config that
+            says so.
+        score: ``score(agent, task) -> fields``, called after each episode:
+            record fields the evaluation computes from the task's ground
+            truth about what the agent reported (``None``: none).
     """
 
     build: Callable[[Any, Any, Any, DictConfig], Any]
     privileged: bool | Callable[[DictConfig], bool] = False
+    score: Callable[[Any, Any], Mapping[str, Any]] | None = None
 
     def needs_privileged(self, agent_cfg: DictConfig) -> bool:
         """Whether the simulator must give privileged observations to this agent config."""
         return bool(self.privileged(agent_cfg) if callable(self.privileged) else self.privileged)
+
+
+@dataclass(frozen=True)
+class PublicSim:
+    """What an agent without privileges may know of the simulator, and nothing more.
+
+    A non-privileged agent's builder gets this in place of the simulator: the
+    action names and the observation layout, copied, with no reference back
+    to the simulator. So there is no ``world``, ``task``, ``changed_seen()``
+    or other road to ground truth to take, not just none that is allowed.
+
+    Args:
+        action_names: the simulator's action names, by index.
+        fields: its ``observation_fields()`` (``None``: it has none).
+
+    Examples:
+        >>> from envs import RearrangeSim
+        >>> sim = RearrangeSim(width=32, height=32)
+        >>> public = PublicSim.of(sim)
+        >>> public.action_names == sim.action_names, hasattr(public, "world")
+        (True, False)
+        >>> sim.close()
+    """
+
+    action_names: tuple[str, ...]
+    fields: Mapping[str, Any] | None = None
+
+    @classmethod
+    def of(cls, sim: Any) -> PublicSim:
+        """The public face of ``sim``.
+
+        Raises:
+            ValueError: for a simulator built with ``privileged=True`` (its
+                observation layout itself holds the ground truth's).
+        """
+        fields = sim.observation_fields() if hasattr(sim, "observation_fields") else None
+        if getattr(sim, "privileged", False) or (fields is not None and "privileged" in fields):
+            raise ValueError("a privileged simulator has no public face; build it unprivileged")
+        return cls(tuple(sim.action_names), None if fields is None else dict(fields))
+
+    def observation_fields(self) -> dict[str, Any]:
+        """The simulator's observation layout (``RearrangeSim.observation_fields``).
+
+        Raises:
+            AttributeError: if the simulator had none.
+        """
+        if self.fields is None:
+            raise AttributeError("this simulator describes no observation fields")
+        return dict(self.fields)
 
 
 def episode_seed(seed: int, episode_id: str) -> int:
@@ -119,10 +194,10 @@ def _build_mass(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
     from mass_rl.rearrange import InstanceExtractor, MapDisagreementDetector
     from mass_rl.search import make_search_policy
 
-    moved, opened = ground_truth_changes(task), ground_truth_openables(task)
     search = dict(agent_cfg.search)
     name = search.pop("name")
     if name == "oracle":  # the "GT Semantic Search" ablation: where the changed things are
+        moved, opened = ground_truth_changes(task), ground_truth_openables(task)
         # Both places of each moved object in both phases: each map then also sees the
         # other phase's place empty, the evidence a move needs.
         places = [m.goal_position for m in moved] + [m.current_position for m in moved]
@@ -148,8 +223,14 @@ def _build_mass(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
             "detection_threshold": float(perception.detection_threshold),
             "pixel_stride": int(agent_cfg.pixel_stride),
         },
-        ground_truth=(moved, opened),
     )
+
+
+def _score_mass(agent: Any, task: Any) -> dict[str, Any]:
+    """Precision, recall and failure reasons of the disagreements the agent reported."""
+    from mass_rl.evaluation.ground_truth import ground_truth_scores
+
+    return ground_truth_scores(task, agent.disagreements)
 
 
 def _build_ppo(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
@@ -189,7 +270,7 @@ def _mass_is_privileged(agent_cfg: DictConfig) -> bool:
 AGENTS: dict[str, AgentSpec] = {
     "expert": AgentSpec(_build_expert, privileged=True),
     "random": AgentSpec(_build_random),
-    "mass": AgentSpec(_build_mass, privileged=_mass_is_privileged),
+    "mass": AgentSpec(_build_mass, privileged=_mass_is_privileged, score=_score_mass),
     "ppo": AgentSpec(_build_ppo),
     "sb3_ppo": AgentSpec(_build_sb3_ppo),
 }
@@ -204,8 +285,57 @@ def _positive_int(value: Any, name: str) -> int:
 
 
 def _validate_split(cfg: DictConfig) -> None:
-    if cfg.split not in SPLITS:
-        raise ConfigError(f"split={cfg.split!r} is not a split; choose one of {', '.join(SPLITS)}")
+    if cfg.split not in (*SPLITS, CUSTOM_SPLIT):
+        raise ConfigError(
+            f"split={cfg.split!r} is not a split; choose one of {', '.join(SPLITS)}, or "
+            f"{CUSTOM_SPLIT} with tasks.scene_seeds=[...] for a task set of your own"
+        )
+
+
+def _task_keys(cfg: DictConfig, split_tasks: Callable[[str], Sequence[Any]]) -> list[Any]:
+    """The config's tasks: a canonical split or ``split=custom``'s set, then ``env``'s subset."""
+    from envs.tasks.splits import filter_tasks
+
+    keys = _custom_task_keys(cfg) if cfg.split == CUSTOM_SPLIT else list(split_tasks(cfg.split))
+    if cfg.env.get("room_types") is None and cfg.env.get("episode_indices") is None:
+        return keys
+    try:
+        return list(
+            filter_tasks(
+                keys,
+                room_types=_list_or_none(cfg.env.get("room_types")),
+                episode_indices=_list_or_none(cfg.env.get("episode_indices")),
+            )
+        )
+    except ValueError as error:
+        raise ConfigError(f"env.room_types / env.episode_indices: {error}") from None
+
+
+def _custom_task_keys(cfg: DictConfig) -> list[Any]:
+    """``split=custom``: the tasks of the ``tasks`` group (:func:`envs.custom_tasks`)."""
+    from envs.tasks.splits import custom_tasks
+
+    tasks = cfg.get("tasks") or {}
+    if not tasks.get("scene_seeds"):
+        raise ConfigError(
+            "split=custom runs the tasks of tasks.scene_seeds=[...] (with tasks.room_types, "
+            "tasks.episode_indices and the label tasks.name); none given"
+        )
+    try:
+        return list(
+            custom_tasks(
+                str(tasks.get("name", CUSTOM_SPLIT)),
+                scene_seeds=list(tasks.scene_seeds),
+                room_types=_list_or_none(tasks.get("room_types")),
+                episode_indices=_list_or_none(tasks.get("episode_indices")),
+            )
+        )
+    except ValueError as error:
+        raise ConfigError(f"tasks: {error}") from None
+
+
+def _list_or_none(value: Any) -> list | None:
+    return None if value is None else list(value)
 
 
 def validate_config(
@@ -229,7 +359,7 @@ def validate_config(
         >>> validate_config(cfg, available=20)  # doctest: +ELLIPSIS
         Traceback (most recent call last):
         ...
-        evaluate.ConfigError: episodes=0 is out of range: split 'val' has 20 episodes; ...
+        envs.cli.ConfigError: episodes=0 is out of range: split 'val' has 20 episodes; ...
     """
     agents = AGENTS if agents is None else agents
     _validate_split(cfg)
@@ -302,22 +432,12 @@ def run(
 
         split_tasks = split_tasks or envs.split_tasks
         make_sim = make_sim or envs.RearrangeSim
-    all_keys = list(split_tasks(cfg.split))
-    if cfg.env.get("room_types") is not None or cfg.env.get("episode_indices") is not None:
-        from envs.tasks.splits import filter_tasks
-
-        try:
-            all_keys = list(
-                filter_tasks(
-                    all_keys,
-                    room_types=cfg.env.get("room_types"),
-                    episode_indices=cfg.env.get("episode_indices"),
-                )
-            )
-        except ValueError as error:
-            raise ConfigError(f"env.room_types / env.episode_indices: {error}") from None
+    all_keys = _task_keys(cfg, split_tasks)
+    if cfg.split == CUSTOM_SPLIT:  # a set of your own runs whole unless episodes= asks fewer
+        cfg = OmegaConf.merge(cfg, {"episodes": min(int(cfg.episodes), len(all_keys))})
     validate_config(cfg, len(all_keys), agents=agents)
     keys = all_keys[: cfg.episodes]
+    label = keys[0].split  # the split, or the custom set's name: what records say
     key_ids = [key.id for key in keys]
     spec = agents[cfg.agent.name]
     agent_config = OmegaConf.to_container(cfg.agent, resolve=True)
@@ -331,26 +451,23 @@ def run(
             f"{error}; repair or delete that line (its episode is then run again), or use "
             "another output_dir"
         ) from None
-    _check_resumable(store, split=cfg.split, agent_config=agent_config, env_config=env_config)
+    _check_resumable(store, split=label, agent_config=agent_config, env_config=env_config)
     resumed = len(set(key_ids) & store.done_ids())
     beyond = len(store) - resumed
-    print(
-        f"evaluate: agent {cfg.agent.name!r} on {len(keys)} of {len(all_keys)} {cfg.split!r} "
-        f"episodes -> {out}",
-        flush=True,
-    )
+    _log.info(
+        "agent %r on %d of %d %r episodes -> %s", cfg.agent.name, len(keys), len(all_keys),
+        label, out,
+    )  # fmt: skip
     if resumed:
-        print(
-            f"evaluate: resuming: {resumed} of {len(keys)} episodes already in "
-            f"{store.path}, skipping them; {len(keys) - resumed} to run",
-            flush=True,
-        )
+        _log.info(
+            "resuming: %d of %d episodes already in %s, skipping them; %d to run",
+            resumed, len(keys), store.path, len(keys) - resumed,
+        )  # fmt: skip
     if beyond:
-        print(
-            f"evaluate: note: {store.path} holds {beyond} more episodes beyond these "
-            f"{len(keys)}; they are kept but left out of the summary",
-            flush=True,
-        )
+        _log.info(
+            "note: %s holds %d more episodes beyond these %d; they are kept but left out of "
+            "the summary", store.path, beyond, len(keys),
+        )  # fmt: skip
 
     summary_path = out / "summary.json"
 
@@ -368,32 +485,55 @@ def run(
     torch.set_num_threads(int(cfg.get("threads", 1)))
     env = cfg.env
     wt, un = int(env.max_steps_walkthrough), int(env.max_steps_unshuffle)
+    privileged = spec.needs_privileged(cfg.agent)
     sim = make_sim(
         width=int(env.width),
         height=int(env.height),
         fov_deg=float(env.fov_deg),
         max_steps=(wt, un),
-        privileged=spec.needs_privileged(cfg.agent),
+        privileged=privileged,
     )
+    # Nothing to leak: an unprivileged agent plays a simulator without ground truth, and
+    # its builder sees neither that simulator (only its public face) nor the task.
+    agent_sim = sim if privileged else PublicSim.of(sim)
 
     built: dict[str, Any] = {}
 
-    def agent_factory(sim: Any, task: Any, *, key: Any) -> Any:
-        built["agent"] = spec.build(sim, task, key, cfg.agent)
+    def agent_factory(_sim: Any, task: Any, *, key: Any) -> Any:
+        built["agent"] = spec.build(agent_sim, task if privileged else None, key, cfg.agent)
         return built["agent"]
 
     def on_record(record: dict) -> None:
         write_summary()
+        if "video" in built:
+            built.pop("video").close()
         if cfg.get("figures") and hasattr(built.get("agent"), "maps"):
-            from mass_rl.evaluation.show_agent import save_agent_figure
+            from mass_rl.evaluation.show_agent import save_ground_truth_figure
 
             name = record["id"].replace("/", "_")
-            save_agent_figure(built["agent"], out / "figures" / f"{name}.png", title=record["id"])
+            figure = out / "figures" / f"{name}.png"
+            save_ground_truth_figure(built["agent"], figure, task=built["task"], record=record)
+
+    def drawn_agent_factory(sim: Any, task: Any, *, key: Any) -> Any:
+        """``agent_factory``, keeping the task for the figure, filming the agent (``video=true``).
+
+        The task's ground truth is the evaluation's to draw, never the agent's to hold.
+        """
+        agent = agent_factory(sim, task, key=key)
+        built["task"] = task
+        if not cfg.get("video"):
+            return agent
+        from mass_rl.evaluation.video import VideoAgent, ground_truth_window
+
+        name = key.id.replace("/", "_")
+        window = ground_truth_window(task)
+        built["video"] = VideoAgent(agent, out / "videos" / f"{name}.mp4", window=window)
+        return built["video"]
 
     try:
         evaluate(
             sim=sim,
-            agent_factory=agent_factory,
+            agent_factory=drawn_agent_factory,
             task_keys=keys,
             store=store,
             agent_config=agent_config,
@@ -402,6 +542,7 @@ def run(
             on_record=on_record,
             # A safety net against a simulator that never ends an episode.
             step_limit=2 * (wt + un) + 16,
+            score=spec.score,  # ground-truth scores: the evaluation's, never the agent's
         )
     finally:
         close = getattr(sim, "close", None)
@@ -411,21 +552,17 @@ def run(
     summary = current_summary()
     write_json_atomic(summary_path, summary)
     print(format_table(summary), flush=True)
-    print(
-        f"evaluate: {summary['episodes']} episodes ({resumed} resumed, "
-        f"{summary['episodes'] - resumed} run now); wrote {store.path} and {summary_path}",
-        flush=True,
-    )
+    _log.info(
+        "%d episodes (%d resumed, %d run now); wrote %s and %s", summary["episodes"], resumed,
+        summary["episodes"] - resumed, store.path, summary_path,
+    )  # fmt: skip
     return summary
 
 
 @hydra.main(version_base="1.3", config_path="configs", config_name="config")
 def main(cfg: DictConfig) -> None:
     """Hydra entry point; see the module docstring."""
-    try:
-        run(cfg)
-    except ConfigError as err:
-        raise SystemExit(f"evaluate.py: error: {err}") from None
+    exit_on_config_error(run, cfg)
 
 
 if __name__ == "__main__":

@@ -17,7 +17,6 @@ into ``output_dir``; rerunning with the same ``output_dir`` resumes.
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import hydra
@@ -32,6 +31,7 @@ from baselines.ppo_search import check_options as check_search_options
 from baselines.ppo_search import train_ppo_search
 from baselines.sb3_ppo import resolve_options as resolve_sb3_options
 from baselines.sb3_ppo import train_sb3_ppo
+from envs.cli import ConfigError, exit_on_config_error
 from mass_rl.budget import SimStepBudget
 from mass_rl.perception.training import train_segmentation
 from mass_rl.search.imitation import train_bc
@@ -53,10 +53,6 @@ OPTION_CHECKS = {
 }
 
 CONFIGS = Path(__file__).resolve().parent / "configs"
-
-
-class ConfigError(ValueError):
-    """An invalid training config; ``main`` turns it into a clean exit."""
 
 
 def run(cfg: DictConfig, *, algo: str, progress: bool = True) -> dict:
@@ -188,11 +184,10 @@ def _search_validator(progress: bool):
 def main(cfg: DictConfig) -> None:
     """Hydra entry point: run the chosen algorithm and print its headline metrics."""
     algo = cfg.algo.get("name", HydraConfig.get().runtime.choices["algo"])
-    try:
-        metrics = run(cfg, algo=algo)
-    except ConfigError as error:
-        print(f"error: {error}", file=sys.stderr)
-        sys.exit(2)
+    exit_on_config_error(lambda config: _print_metrics(run(config, algo=algo)), cfg)
+
+
+def _print_metrics(metrics: dict) -> None:
     print(json.dumps({k: v for k, v in metrics.items() if isinstance(v, int | float)}, indent=2))
 
 

@@ -13,8 +13,20 @@ defaults:
 split: val
 # Run the first N episodes of the split, in its canonical order.
 episodes: 100
-# Draw each episode of agent=mass into output_dir/figures/ (maps, instances, disagreements).
+# split=custom: a task set of your own (envs.custom_tasks), every room type x scene seed x
+# episode index in that order, all of it unless episodes= is smaller. Records and resumes go
+# by its name. Seeds 0-29 are the canonical splits' scenes (train 0-19): fresh ones from 30.
+tasks:
+  name: custom
+  scene_seeds: null
+  room_types: null
+  episode_indices: null
+# Draw each episode of agent=mass into output_dir/figures/ (maps, instances, disagreements
+# beside the true changes, metrics).
 figures: false
+# Film each episode into output_dir/videos/<episode>.mp4: RGB and depth, and for agent=mass
+# the map as it grows (a frame per step; about doubles an episode's time).
+video: false
 # torch threads per op (1: agents run many small ops, more threads only thrash).
 threads: 1
 # Global seed; agents with randomness derive their per-episode seeds from it.
@@ -38,9 +50,12 @@ hydra:
 
       Options:
         split=train|val|test   the split (default val)
+        split=custom tasks.scene_seeds=[100,101] [tasks.room_types=[bedroom]]
+          [tasks.episode_indices=[0,1]] [tasks.name=mine]   a task set of your own
         episodes=N             the first N episodes of the split, in its canonical order
         output_dir=DIR         episodes.jsonl and summary.json (default outputs/eval/<agent>_<split>)
-        figures=true           agent=mass: a picture per episode
+        figures=true           agent=mass: a picture per episode (maps, findings, truth, metrics)
+        video=true             an MP4 per episode in output_dir/videos/ (views; agent=mass: its map)
         agent.checkpoint=FILE  agent=ppo / sb3_ppo: the trained policy
         seed=N, threads=N      the seed; torch threads per op
 

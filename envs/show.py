@@ -1,56 +1,74 @@
-"""Look at one episode: both phases' start views and a top-down plan, as PNGs.
+"""Look at one episode: both phases' start views and a top-down plan as PNGs, and a video.
 
-Run it as a module with ``key=value`` arguments::
+A Hydra app (``configs/show.yaml``; ``--help`` lists the options)::
 
     python -m envs.show split=val scene=0 episode=3 out=show_val_0_3
+    python -m envs.show scene=bedroom/2 episode=24 video=true  # a record's scene
 
 ``scene`` indexes the split's scene list (:func:`envs.tasks.scene_seeds`, room
-types in order), ``episode`` is RoomR's episode index (0..49). Optional
-``width`` and ``height`` set the render resolution (default 224x224). It writes
+types in order) or names a record's ``room_type/index``; ``episode`` is RoomR's
+episode index (0..49). ``width`` and ``height`` set the render resolution
+(default 224x224). It writes
 
 - ``walkthrough_start.png``: RGB, depth and semantic segmentation after ``reset``;
 - ``unshuffle_start.png``: the same three panels after stepping ``done`` once;
 - ``plan.png``: a top-down plan with furniture, every pickupable's goal, the
   agent's start and an arrow per changed object from its shuffled position to
-  its goal.
+  its goal;
+- with ``video=true``, ``episode.mp4``: the privileged expert
+  (:class:`envs.expert.GreedyExpert`) playing the episode, a frame per step:
+  its RGB, depth and ground-truth segmentation beside the plan, dimmed where
+  the phase has not looked yet, with the agent and its track.
 """
 
 from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+import cv2
 import matplotlib
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, FancyArrowPatch, Patch, Rectangle
+from omegaconf import DictConfig
+from tqdm.auto import tqdm
 
 from envs.classes import CLASS_INDEX, CLASS_KIND, CLASSES
+from envs.cli import ConfigError, run_app
+from envs.expert import GreedyExpert
 from envs.scenes.layout import AGENT_RADIUS, GRID_STEP, ROOM_TYPES
+from envs.sim.camera import Camera
 from envs.sim.core import RearrangeSim
+from envs.sim.world import AgentPose
 from envs.tasks import EPISODES_PER_SCENE, SPLITS, Task, make_task, scene_seeds
+from envs.video import FPS, TITLE_PX, VideoWriter, depth_rgb, draw_agent, tile, titled
 
-__all__ = ["class_colors", "draw_plan", "main", "parse_args", "render_episode_pngs"]
+__all__ = [
+    "class_colors",
+    "class_handles",
+    "draw_plan",
+    "episode_options",
+    "main",
+    "new_figure",
+    "plan_handles",
+    "render_episode_pngs",
+    "render_episode_video",
+    "side_legend",
+]
 
 FILES = ("walkthrough_start.png", "unshuffle_start.png", "plan.png")
+VIDEO = "episode.mp4"
+PHASES = ("walkthrough", "unshuffle")
 MAX_LEGEND = 18
 FREE_FLOOR = (1.0, 0.96, 0.80, 1.0)  # RGBA of navigable cells in the plan
-_KEYS = ("split", "scene", "episode", "out", "width", "height")
-_USAGE = (
-    "usage: python -m envs.show split=val scene=0 episode=3 out=DIR [width=224] [height=224]\n"
-    f"  split    one of {', '.join(SPLITS)} (default val)\n"
-    "  scene    index into the split's scene list, scene_seeds(split) order, or a\n"
-    '           record\'s room_type/index (scene: "bedroom/2" in episodes.jsonl)\n'
-    "           (0..19 for val/test, 0..79 for train; default 0)\n"
-    f"  episode  RoomR episode index, 0..{EPISODES_PER_SCENE - 1} (default 0)\n"
-    "  out      output folder (default show/<split>-<scene>-<episode>)\n"
-    "  width    render width in pixels, 16..1024 (default 224)\n"
-    "  height   render height in pixels, 16..1024 (default 224)"
-)
+UNSEEN_DIM = 0.35  # the video's plan keeps this share of brightness where nothing was seen
+_SEEN_RADIUS = 0.1  # metres of plan each depth point reveals in the video
+_PIXEL_STRIDE = 4  # the video back-projects every 4th pixel: enough to reveal the floor
 
 
 def class_colors() -> np.ndarray:
@@ -140,18 +158,76 @@ def _task_title(task: Task) -> str:
     )
 
 
-def _figure(size: tuple[float, float]) -> Figure:
-    """A figure drawn by the Agg canvas, outside pyplot (no global backend change)."""
+def new_figure(size: tuple[float, float]) -> Figure:
+    """A figure drawn by the Agg canvas, outside pyplot (no global backend change).
+
+    Args:
+        size: ``(width, height)`` in inches.
+
+    Returns:
+        The figure, ready for ``subplots`` and ``savefig``.
+    """
     fig = Figure(figsize=size)
     FigureCanvasAgg(fig)
     return fig
+
+
+def class_handles(classes: Sequence[int], *, limit: int = MAX_LEGEND) -> list[Patch]:
+    """Legend entries, one per class index in ``classes`` (in that order), in :func:`class_colors`.
+
+    Args:
+        classes: indices into :data:`envs.CLASSES`, e.g. most pixels first.
+        limit: keyword-only; at most this many entries, the last one then
+            saying how many classes were left out.
+
+    Returns:
+        Patches for ``legend(handles=...)``.
+
+    Examples:
+        >>> [h.get_label() for h in class_handles([0, 5, 7], limit=2)]
+        ['structure', '+2 more']
+    """
+    colors = class_colors()
+    handles = [Patch(facecolor=colors[k], edgecolor="k", lw=0.5, label=CLASSES[k]) for k in classes]
+    if len(handles) > limit:
+        rest = len(handles) - limit + 1
+        handles = handles[: limit - 1] + [Patch(facecolor="w", label=f"+{rest} more")]
+    return handles
+
+
+def side_legend(
+    ax,
+    sections: Mapping[str, Sequence],
+    *,
+    fontsize: float = 7,
+    anchor: tuple[float, float] = (1.02, 1.0),
+) -> None:
+    """One legend to the right of ``ax``: a bold heading, then its entries, per section.
+
+    Args:
+        ax: the axes.
+        sections: heading -> entries (patches, lines); an empty heading adds none.
+        fontsize: keyword-only; the entries' font size in points.
+        anchor: keyword-only; the legend's top left corner in axes coordinates;
+            ``(0, 1)`` fills an axes kept for the legend.
+    """
+    handles, headings = [], []
+    for heading, entries in sections.items():
+        if heading:
+            headings.append(len(handles))
+            handles.append(Patch(visible=False, label=heading))
+        handles.extend(entries)
+    legend = ax.legend(handles=handles, loc="upper left", bbox_to_anchor=anchor, fontsize=fontsize)
+    legend.set_frame_on(False)
+    for k in headings:
+        legend.get_texts()[k].set_fontweight("bold")
 
 
 # -- phase views -------------------------------------------------------------------------------
 def _phase_figure(obs: dict, title: str, path: Path) -> None:
     rgb, depth = obs["rgb"], obs["depth"]
     semantic = obs["privileged"]["semantic"]
-    fig = _figure((15.5, 4.6))
+    fig = new_figure((15.5, 4.6))
     axes = fig.subplots(1, 3, gridspec_kw={"width_ratios": [1, 1.2, 1]})
     axes[0].imshow(rgb, interpolation="nearest")
     axes[0].set_title("RGB")
@@ -165,18 +241,11 @@ def _phase_figure(obs: dict, title: str, path: Path) -> None:
     )
     axes[1].set_title("depth")
 
-    colors = class_colors()
-    axes[2].imshow(colors[semantic], interpolation="nearest")
+    axes[2].imshow(class_colors()[semantic], interpolation="nearest")
     axes[2].set_title("semantic (ground truth)")
     present, counts = np.unique(semantic, return_counts=True)
-    order = sorted(zip(present.tolist(), counts.tolist(), strict=True), key=lambda t: -t[1])
-    handles = [Patch(facecolor=colors[k], edgecolor="k", label=CLASSES[k]) for k, _ in order]
-    if len(handles) > MAX_LEGEND:
-        rest = len(handles) - MAX_LEGEND + 1
-        handles = handles[: MAX_LEGEND - 1] + [Patch(facecolor="w", label=f"+{rest} more")]
-    axes[2].legend(
-        handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7, frameon=False
-    )
+    order = present[np.argsort(-counts, kind="stable")].tolist()
+    side_legend(axes[2], {"classes, most pixels first": class_handles(order)})
     pose = obs["pose"]
     for ax in axes:
         ax.set_xticks([])
@@ -189,7 +258,7 @@ def _phase_figure(obs: dict, title: str, path: Path) -> None:
 # -- plan --------------------------------------------------------------------------------------
 def _plan_figure(task: Task, free: np.ndarray, title: str, path: Path) -> None:
     size, aspect = 8.0, task.scene.depth / task.scene.width
-    fig = _figure((size + 3.0, max(size * aspect, 4.0) + 1.0))
+    fig = new_figure((size + 3.0, max(size * aspect, 4.0) + 1.0))
     draw_plan(fig.subplots(), task, free, title=title)
     fig.tight_layout()
     fig.savefig(path, dpi=100, bbox_inches="tight")
@@ -308,20 +377,8 @@ def draw_plan(ax, task: Task, free: np.ndarray, *, title: str = "", legend: bool
         )
     )
 
-    handles = [
-        Patch(facecolor="0.8", edgecolor="0.2", label="furniture footprint"),
-        Patch(facecolor="0.8", edgecolor="0.2", hatch="///", label="openable"),
-        Patch(facecolor="0.8", edgecolor="red", lw=2.5, label="changed openable (goal->start)"),
-        Patch(facecolor=FREE_FLOOR, label="free floor (goal state)"),
-        Line2D([], [], marker="o", ls="", mfc="0.7", mec="k", label="pickupable at goal"),
-        Line2D(
-            [], [], marker="X", ls="", mfc="red", mec="k", ms=9, label="moved: shuffled position"
-        ),
-        Line2D([], [], color="red", lw=1.8, marker=">", label="moved: shuffled -> goal"),
-        Line2D([], [], marker="o", ls="", mfc="royalblue", mec="k", ms=10, label="agent start"),
-    ]
     if legend:
-        ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=8)
+        side_legend(ax, {"plan (ground truth)": plan_handles()}, fontsize=8)
     ax.set_xlim(-0.2, scene.width + 0.2)
     ax.set_ylim(-0.2, scene.depth + 0.2)
     ax.set_aspect("equal")
@@ -330,116 +387,249 @@ def draw_plan(ax, task: Task, free: np.ndarray, *, title: str = "", legend: bool
     ax.set_title(f"{title}\nroom {scene.width:.2f} x {scene.depth:.2f} m", fontsize=9)
 
 
-# -- command line ------------------------------------------------------------------------------
-def parse_args(argv: Sequence[str]) -> dict:
-    """Parse ``key=value`` arguments of ``python -m envs.show``.
+def plan_handles() -> list:
+    """The legend entries of :func:`draw_plan`'s marks (fills are class colours)."""
+    return [
+        Patch(facecolor="0.8", edgecolor="0.2", label="furniture footprint (class colour)"),
+        Patch(facecolor="0.8", edgecolor="0.2", hatch="///", label="openable"),
+        Patch(facecolor="0.8", edgecolor="red", lw=2.5, label="changed openable (goal->start)"),
+        Patch(facecolor=FREE_FLOOR, edgecolor="0.6", label="free floor (goal state)"),
+        Patch(facecolor="white", edgecolor="0.6", label="floor too close to walls/furniture"),
+        Line2D([], [], marker="o", ls="", mfc="0.7", mec="k", label="pickupable at its goal"),
+        Line2D(
+            [], [], marker="X", ls="", mfc="red", mec="k", ms=9, label="moved: shuffled position"
+        ),
+        Line2D([], [], color="red", lw=1.8, marker=">", label="moved: shuffled -> goal"),
+        Line2D([], [], marker="o", ls="", mfc="royalblue", mec="k", ms=10, label="agent start"),
+    ]
+
+
+# -- video -------------------------------------------------------------------------------------
+def render_episode_video(
+    task: Task,
+    path: str | Path,
+    *,
+    width: int = 224,
+    height: int = 224,
+    fps: float = FPS,
+    progress: bool = True,
+) -> Path:
+    """Let the privileged expert play ``task`` and write a frame per step to an MP4.
+
+    Each frame: the RGB, depth and ground-truth segmentation the agent sees,
+    stacked, beside the plan (:func:`draw_plan`), dimmed where the phase has
+    not looked yet (the depth of its views so far, projected onto the plan),
+    with the agent and its track; a bar on top names the phase, step and action.
 
     Args:
-        argv: the arguments, without the program name.
+        task: the episode.
+        path: the ``.mp4`` to write.
+        width: keyword-only; render width in pixels.
+        height: keyword-only; render height in pixels.
+        fps: keyword-only; frames per second.
+        progress: keyword-only; show a progress bar.
 
     Returns:
-        A dict with ``split`` (str), ``scene``, ``episode``, ``width``,
-        ``height`` (int) and ``out`` (:class:`~pathlib.Path`).
+        The path.
+    """
+    sim = RearrangeSim(width=width, height=height, privileged=True)
+    try:
+        obs = sim.reset(task)
+        plan = _PlanView(task, sim.world.free, rows=3 * (height + TITLE_PX) - TITLE_PX)
+        expert = GreedyExpert(sim)
+        expert.reset(obs)
+        budget = sum(sim.max_steps)
+        with (
+            VideoWriter(path, fps=fps) as video,
+            tqdm(total=budget, desc="video", unit="step", disable=not progress, leave=False) as bar,
+        ):
+            action, done = "reset", False
+            while True:
+                plan.observe(sim, obs)
+                phase = int(obs["phase"])
+                header = f"{PHASES[phase]} step {sim.steps_per_phase[phase]}, after {action}"
+                video.write(titled(_video_frame(obs, plan), header))
+                if done:
+                    break
+                index = expert.act(obs)
+                action = sim.action_names[index]
+                obs, _, done, _ = sim.step(index)
+                bar.update(1)
+    finally:
+        sim.close()
+    return Path(path)
+
+
+def _video_frame(obs: dict, plan: _PlanView) -> np.ndarray:
+    views = [
+        titled(obs["rgb"], "RGB"),
+        titled(depth_rgb(obs["depth"]), "depth (black: no hit)"),
+        titled(class_colors()[obs["privileged"]["semantic"]], "segmentation (ground truth)"),
+    ]
+    return tile([tile(views, vertical=True), plan.image()])
+
+
+class _PlanView:
+    """The plan as a video panel: drawn once, dimmed where unseen, with the agent's track.
+
+    Args:
+        task: the episode.
+        free: the navigable cells (``World.free``).
+        rows: the panel's height in pixels.
+    """
+
+    def __init__(self, task: Task, free: np.ndarray, *, rows: int):
+        scene = task.scene
+        fig = new_figure((scene.width + 0.4, scene.depth + 0.4))
+        ax = fig.add_axes((0, 0, 1, 1))
+        draw_plan(ax, task, free, legend=False)
+        ax.set_axis_off()
+        fig.set_dpi(rows / fig.get_size_inches()[1])
+        fig.canvas.draw()
+        self.background = np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+        self._to_display = ax.transData.transform
+        self._metre = float(np.ptp(self._to_display([[0, 0], [1, 0]])[:, 0]))
+        self._phase = -1
+
+    def _pixels(self, xy: np.ndarray) -> np.ndarray:
+        """World ``(N, 2)`` to integer pixel ``(column, row)`` of the panel."""
+        display = self._to_display(np.asarray(xy, float).reshape(-1, 2))
+        return np.stack([display[:, 0], self.background.shape[0] - display[:, 1]], 1).round()
+
+    def observe(self, sim: RearrangeSim, obs: dict) -> None:
+        """Take in a step: reveal what its depth hit, extend the track (both restart per phase)."""
+        if int(obs["phase"]) != self._phase:
+            self._phase = int(obs["phase"])
+            self._seen = np.zeros(self.background.shape[:2], np.uint8)
+            self._track: list[np.ndarray] = []
+        points = self._pixels(_depth_points(obs, sim.agent)).astype(int)
+        rows, cols = self._seen.shape
+        inside = (points[:, 0] >= 0) & (points[:, 0] < cols) & (points[:, 1] >= 0)
+        inside &= points[:, 1] < rows
+        self._seen[points[inside, 1], points[inside, 0]] = 1
+        self._pose = sim.agent
+        self._track.append(self._pixels(self._pose.eye()[:2])[0].astype(np.int32))
+
+    def image(self) -> np.ndarray:
+        """The panel now: ``uint8`` RGB."""
+        radius = max(1, round(_SEEN_RADIUS * self._metre))
+        seen = cv2.dilate(self._seen, np.ones((2 * radius + 1,) * 2, np.uint8)).astype(bool)
+        image = np.where(seen[..., None], self.background, self.background * UNSEEN_DIM)
+        image = image.astype(np.uint8)
+        track = np.array(self._track, np.int32)
+        cv2.polylines(image, [track], False, (65, 105, 225), 2, cv2.LINE_AA)
+        radius = max(3, round(AGENT_RADIUS * self._metre))
+        draw_agent(image, track[-1], self._pose.yaw, radius=radius)
+        return titled(image, "plan (ground truth), dimmed where not yet seen")
+
+
+def _depth_points(obs: dict, pose: AgentPose) -> np.ndarray:
+    """World ``(x, y)`` of every 4th pixel's depth hit (the camera of ``pose``)."""
+    depth = obs["depth"][::_PIXEL_STRIDE, ::_PIXEL_STRIDE]
+    k = obs["intrinsics"]
+    rows, cols = np.nonzero(depth > 0)
+    d = depth[rows, cols]
+    x = (cols * _PIXEL_STRIDE - k[0, 2]) / k[0, 0]
+    y = (rows * _PIXEL_STRIDE - k[1, 2]) / k[1, 1]
+    right, down, forward = Camera.axes(pose.yaw, pose.pitch)
+    rays = forward + x[:, None] * right + y[:, None] * down
+    return (pose.eye() + d[:, None] * rays)[:, :2]
+
+
+# -- command line ------------------------------------------------------------------------------
+def episode_options(cfg: DictConfig) -> dict:
+    """Check the episode options of ``configs/show.yaml`` (``cfg``) and resolve them.
+
+    Args:
+        cfg: the composed config (``envs.cli.compose_config("show", overrides)``).
+
+    Returns:
+        A dict with ``split`` (str), ``scene`` (the index into
+        ``scene_seeds(split)``), ``episode``, ``width``, ``height`` (int),
+        ``out`` (:class:`~pathlib.Path`) and ``video`` (bool).
 
     Raises:
-        ValueError: on a malformed argument, an unknown key or a bad value;
-            the message says what is valid.
+        ConfigError: for a bad value; the message says what is valid.
 
     Examples:
-        >>> args = parse_args(["split=val", "scene=2", "episode=3"])
-        >>> args["split"], args["scene"], args["episode"], args["width"]
-        ('val', 2, 3, 224)
-        >>> parse_args(["scene=bedroom/2"])["scene"]  # a record's scene
-        12
+        >>> from envs.cli import compose_config
+        >>> options = episode_options(compose_config("show", ["scene=bedroom/2", "episode=3"]))
+        >>> options["scene"], options["episode"], str(options["out"])  # bedroom 2 of val
+        (12, 3, 'show/val-12-3')
     """
-    raw: dict[str, str] = {}
-    for arg in argv:
-        key, sep, value = arg.partition("=")
-        if not sep or not key:
-            raise ValueError(f"arguments are key=value, got {arg!r}")
-        if key not in _KEYS:
-            raise ValueError(f"unknown key {key!r}; valid keys: {', '.join(_KEYS)}")
-        if key in raw:
-            raise ValueError(f"key {key!r} given twice")
-        raw[key] = value
-    split = raw.get("split", "val")
-    if split not in SPLITS:
-        raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
-    n_scenes = len(scene_seeds(split))
-    args = {
-        "split": split,
-        "scene": _scene_arg(raw, split, n_scenes),
-        "episode": _int_arg(raw, "episode", 0, 0, EPISODES_PER_SCENE - 1, ""),
-        "width": _int_arg(raw, "width", 224, 16, 1024, ""),
-        "height": _int_arg(raw, "height", 224, 16, 1024, ""),
+    if cfg.split not in SPLITS:
+        raise ConfigError(f"split must be one of {', '.join(SPLITS)}, got {cfg.split!r}")
+    scene = _scene_index(cfg.scene, cfg.split)
+    episode = _int_option(cfg, "episode", 0, EPISODES_PER_SCENE - 1)
+    if not isinstance(cfg.video, bool):
+        raise ConfigError(f"video must be true or false, got {cfg.video!r}")
+    if cfg.out == "":
+        raise ConfigError("out must be a folder path, got ''")
+    return {
+        "split": cfg.split,
+        "scene": scene,
+        "episode": episode,
+        "width": _int_option(cfg, "width", 16, 1024),
+        "height": _int_option(cfg, "height", 16, 1024),
+        "out": Path(cfg.out or f"show/{cfg.split}-{scene}-{episode}"),
+        "video": cfg.video,
     }
-    default_out = f"show/{split}-{args['scene']}-{args['episode']}"
-    out = raw.get("out", default_out)
-    if not out:
-        raise ValueError("out must be a folder path, got ''")
-    args["out"] = Path(out)
-    return args
 
 
-def _scene_arg(raw: dict[str, str], split: str, n_scenes: int) -> int:
+def _scene_index(scene: int | str, split: str) -> int:
     """The scene's index in ``scene_seeds(split)``, from an index or a record's ``room/index``."""
-    room, sep, index = raw.get("scene", "").partition("/")
-    if not sep:
-        return _int_arg(raw, "scene", 0, 0, n_scenes - 1, f" ({split} has {n_scenes} scenes)")
+    n_scenes = len(scene_seeds(split))
     per_room = n_scenes // len(ROOM_TYPES)
-    if room not in ROOM_TYPES or not index.isdigit() or int(index) >= per_room:
-        rooms = ", ".join(ROOM_TYPES)
-        raise ValueError(
-            f"scene must be an index or a record's room_type/index (rooms: {rooms}; "
-            f"index 0..{per_room - 1}), got {raw['scene']!r}"
-        )
-    return ROOM_TYPES.index(room) * per_room + int(index)
+    if isinstance(scene, int) and not isinstance(scene, bool) and 0 <= scene < n_scenes:
+        return scene
+    room, _, index = str(scene).partition("/")
+    if room in ROOM_TYPES and index.isdigit() and int(index) < per_room:
+        return ROOM_TYPES.index(room) * per_room + int(index)
+    raise ConfigError(
+        f"scene must be an index 0..{n_scenes - 1} into the {split} scenes or a record's "
+        f"room_type/index (room_type one of {', '.join(ROOM_TYPES)}, index "
+        f"0..{per_room - 1}, e.g. scene=bedroom/2), got {scene!r}"
+    )
 
 
-def _int_arg(raw: dict[str, str], key: str, default: int, low: int, high: int, note: str) -> int:
-    if key not in raw:
-        return default
-    try:
-        value = int(raw[key])
-    except ValueError:
-        raise ValueError(f"{key} must be an integer in {low}..{high}, got {raw[key]!r}") from None
-    if not low <= value <= high:
-        raise ValueError(f"{key} must be in {low}..{high}{note}, got {value}")
+def _int_option(cfg: DictConfig, key: str, low: int, high: int) -> int:
+    value = cfg[key]
+    if not isinstance(value, int) or isinstance(value, bool) or not low <= value <= high:
+        raise ConfigError(f"{key} must be an integer in {low}..{high}, got {value!r}")
     return value
 
 
+def _run(cfg: DictConfig) -> None:
+    options = episode_options(cfg)
+    room_type, seed = scene_seeds(options["split"])[options["scene"]]
+    task = make_task(room_type, seed, options["episode"])
+    print(
+        f"{options['split']} scene {options['scene']} = {room_type} seed {seed}, "
+        f"episode {options['episode']}: moved {list(task.moved)}, opened {list(task.opened)}"
+    )
+    size = {"width": options["width"], "height": options["height"]}
+    for path in render_episode_pngs(task, options["out"], **size):
+        print(path)
+    if options["video"]:
+        print(render_episode_video(task, options["out"] / VIDEO, **size))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Command-line entry: render the PNGs of one split task and print their paths.
+    """Command-line entry: render the PNGs (and video) of one split task, print their paths.
 
     Args:
-        argv: ``key=value`` arguments; ``sys.argv[1:]`` when ``None``.
+        argv: ``key=value`` overrides of ``configs/show.yaml``; ``None``: the
+            command line (Hydra: ``--help`` lists the options).
 
     Returns:
-        The exit status: 0 on success, 2 on bad arguments.
+        The exit status: 0 on success, 2 on a bad option.
 
     Examples:
         >>> main(["split=val", "scene=0", "episode=3", "out=/tmp/show", "width=64", "height=64"])
         ... # doctest: +SKIP
         0
     """
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if any(a in ("-h", "--help", "help") for a in argv):
-        print(_USAGE)
-        return 0
-    try:
-        args = parse_args(argv)
-    except ValueError as error:
-        print(f"error: {error}\n{_USAGE}", file=sys.stderr)
-        return 2
-    room_type, seed = scene_seeds(args["split"])[args["scene"]]
-    task = make_task(room_type, seed, args["episode"])
-    print(
-        f"{args['split']} scene {args['scene']} = {room_type} seed {seed}, "
-        f"episode {args['episode']}: moved {list(task.moved)}, opened {list(task.opened)}"
-    )
-    for path in render_episode_pngs(task, args["out"], width=args["width"], height=args["height"]):
-        print(path)
-    return 0
+    return run_app("show", _run, argv)
 
 
 if __name__ == "__main__":

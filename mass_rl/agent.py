@@ -15,11 +15,14 @@ names:
 The agent reads observations only (``rgb``, ``depth``, ``intrinsics``,
 ``pose``, ``phase``, ``held``, ``action_success``); a ground-truth segmenter
 or an oracle search policy, the privileged ablations, bring their own inputs.
+It never holds the episode's ground truth: the evaluation scores what it
+reports (:attr:`MassAgent.disagreements`) against the task
+(:func:`mass_rl.evaluation.ground_truth.ground_truth_scores`).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Generator, Mapping, Sequence
+from collections.abc import Callable, Generator, Mapping
 from dataclasses import dataclass
 from typing import Any
 
@@ -32,13 +35,7 @@ from envs.sim.actions import action_index
 from mass_rl.mapping import SemanticVoxelMap
 from mass_rl.navigation import LatticePlanner, LatticePose, PathFollower, Traversability
 from mass_rl.perception import Segmenter
-from mass_rl.rearrange import (
-    DisagreementScorer,
-    GroundTruthChange,
-    GroundTruthOpenable,
-    MapDisagreementDetector,
-    RearrangementPolicy,
-)
+from mass_rl.rearrange import Disagreement, MapDisagreementDetector, RearrangementPolicy
 from mass_rl.search import SearchPolicy
 
 __all__ = ["GoalRequest", "MapSource", "MassAgent"]
@@ -88,9 +85,6 @@ class MassAgent:
             every frame before the agent sees it); the agent then fuses
             nothing itself and needs no segmenter. ``None``: the agent keeps
             its own pair of maps, fed by ``segmenter``.
-        ground_truth: keyword-only; the episode's true changes
-            ``(moved, opened)``, used only to score the detected
-            disagreements in :meth:`episode_record`, never to act.
 
     Examples:
         >>> from envs import RearrangeSim, split_tasks
@@ -117,8 +111,6 @@ class MassAgent:
         max_goal_steps: int | None = None,
         seed: int = 0,
         map_options: Mapping[str, Any] | None = None,
-        ground_truth: tuple[Sequence[GroundTruthChange], Sequence[GroundTruthOpenable]]
-        | None = None,
         maps: MapSource | None = None,
     ):
         if maps is None and not isinstance(segmenter, Segmenter):
@@ -144,7 +136,6 @@ class MassAgent:
         self.max_goal_steps = max_goal_steps
         self.seed = int(seed)
         self.map_options = dict(map_options or {})
-        self.ground_truth = ground_truth
         self.map_source = maps
         self.traversability = Traversability()
         self.follower = PathFollower(LatticePlanner(self.traversability))
@@ -226,37 +217,33 @@ class MassAgent:
         self.steps[self._phase] += 1
         return step
 
+    @property
+    def disagreements(self) -> tuple[Disagreement, ...]:
+        """What the map comparison found: empty until both explorations are over."""
+        return () if self.detection is None else tuple(self.detection.disagreements)
+
     def episode_record(self) -> dict:
-        """What the agent found and did: disagreements, outcomes, and their scores.
+        """What the agent found and did: its disagreements and their outcomes.
+
+        How well the disagreements match the true changes is the evaluation's
+        to say (:func:`mass_rl.evaluation.ground_truth.ground_truth_scores`):
+        the agent has no ground truth to score them with.
 
         Returns:
             ``disagreements`` (count), ``fixes`` (one dict per disagreement:
-            kind, class, current, goal, status, attempts),
-            ``failure_rearrange`` (1 if a fix failed) and ``failure_out_of_time``
-            (1 if the episode ended before every fix was tried). With
-            ``ground_truth``, also ``disagreement_precision``,
-            ``disagreement_recall``, ``disagreement_per_class`` and the paper's
-            other failure reasons (Appendix G): ``failure_wrongly_flagged``
-            (precision < 1) and ``failure_missed`` (recall < 1).
+            kind, class, current, goal, status, attempts), and two of the
+            paper's failure reasons (Appendix G) as 0/1: ``failure_rearrange``
+            (a fix failed) and ``failure_out_of_time`` (the episode ended
+            before every fix was tried).
         """
-        found = () if self.detection is None else self.detection.disagreements
+        found = self.disagreements
         outcomes = self.rearranger.outcomes
-        record: dict[str, Any] = {
+        return {
             "disagreements": len(found),
             "fixes": [outcome.to_dict() for outcome in outcomes],
             "failure_rearrange": int(any(o.status not in FIXED for o in outcomes)),
             "failure_out_of_time": int(self.detection is None or len(outcomes) < len(found)),
         }
-        if self.ground_truth is not None:
-            score = DisagreementScorer()(found, *self.ground_truth)
-            record.update(
-                disagreement_precision=score["precision"],
-                disagreement_recall=score["recall"],
-                disagreement_per_class=score["per_class"],
-                failure_wrongly_flagged=int(score["false_positives"] > 0),
-                failure_missed=int(score["false_negatives"] > 0),
-            )
-        return record
 
     # -- per step --------------------------------------------------------------------------------
     def _update_map(self, obs: Mapping, vmap: SemanticVoxelMap) -> None:

@@ -180,7 +180,15 @@ def _run(cfg, n_keys=4):
     )
 
 
-def test_run_writes_contract_and_resumes(tmp_path, capsys, fake_random_agent):
+def _taken(caplog) -> str:
+    """The log text so far, cleared (as ``capsys.readouterr`` does for output)."""
+    text = caplog.text
+    caplog.clear()
+    return text
+
+
+def test_run_writes_contract_and_resumes(tmp_path, capsys, caplog, fake_random_agent):
+    caplog.set_level("INFO", logger="evaluate")
     out = tmp_path / "eval"
     cfg = _compose(["agent=random", "episodes=2", f"output_dir={out}"])
     summary = _run(cfg)
@@ -193,9 +201,9 @@ def test_run_writes_contract_and_resumes(tmp_path, capsys, fake_random_agent):
         "privileged": False,
     }
     assert sim.closed
-    first = capsys.readouterr().out
-    assert "resuming" not in first and "0 resumed, 2 run now" in first
-    assert "success" in first and "episodes: 2" in first
+    first, log = capsys.readouterr().out, _taken(caplog)
+    assert "resuming" not in log and "0 resumed, 2 run now" in log
+    assert "success" in first and "episodes: 2" in first  # the table: the output
 
     lines = (out / "episodes.jsonl").read_text().splitlines()
     assert len(lines) == 2
@@ -214,7 +222,7 @@ def test_run_writes_contract_and_resumes(tmp_path, capsys, fake_random_agent):
 
     # Rerun with more episodes: the two finished ones are skipped.
     summary = _run(_compose(["agent=random", "episodes=4", f"output_dir={out}"]))
-    second = capsys.readouterr().out
+    second = _taken(caplog)
     assert "resuming: 2 of 4 episodes already in" in second
     assert "2 resumed, 2 run now" in second
     ids = [json.loads(x)["id"] for x in (out / "episodes.jsonl").read_text().splitlines()]
@@ -223,7 +231,7 @@ def test_run_writes_contract_and_resumes(tmp_path, capsys, fake_random_agent):
 
     # Fewer episodes than stored: the summary covers only the first N.
     summary = _run(_compose(["agent=random", "episodes=1", f"output_dir={out}"]))
-    third = capsys.readouterr().out
+    third = _taken(caplog)
     assert "3 more episodes beyond" in third
     assert summary["episodes"] == 1
 
@@ -322,3 +330,56 @@ def test_mass_agent_evaluates_and_records_what_it_found(tmp_path):
         assert name in summary["metrics"]
     record = json.loads((tmp_path / "episodes.jsonl").read_text().splitlines()[0])
     assert record["agent"]["search"]["name"] == "oracle" and isinstance(record["fixes"], list)
+    # The agent's own fields, then the evaluation's ground-truth scores: the order records had
+    # when the agent scored itself (issue 20), so tables keep their column order.
+    fields = list(record)
+    start = fields.index("disagreements")
+    assert fields[start : start + 9] == [
+        "disagreements",
+        "fixes",
+        "failure_rearrange",
+        "failure_out_of_time",
+        "disagreement_precision",
+        "disagreement_recall",
+        "disagreement_per_class",
+        "failure_wrongly_flagged",
+        "failure_missed",
+    ]
+
+
+CUSTOM = ["split=custom", "tasks.name=fresh", "tasks.scene_seeds=[100,101]",
+          "tasks.room_types=[bedroom]", "tasks.episode_indices=[0,1]"]  # fmt: skip
+
+
+def test_a_custom_task_set_runs_whole_labelled_by_its_name_and_resumes(
+    tmp_path, caplog, fake_random_agent, monkeypatch
+):
+    from envs.tasks.splits import TaskKey
+
+    monkeypatch.setattr(TaskKey, "make", lambda key: {"episode_index": key.episode_index})
+    out = tmp_path / "eval"
+    cfg = _compose(["agent=random", *CUSTOM, f"output_dir={out}"])  # episodes=100 by default
+    assert run(cfg, make_sim=_Sim, progress=False)["episodes"] == 4
+    records = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
+    assert [r["id"] for r in records] == [
+        "fresh/bedroom/100/0", "fresh/bedroom/100/1", "fresh/bedroom/101/0", "fresh/bedroom/101/1"
+    ]  # fmt: skip
+    assert {r["split"] for r in records} == {"fresh"}
+    caplog.set_level("INFO", logger="evaluate")
+    run(cfg, make_sim=_Sim, progress=False)
+    assert "resuming: 4 of 4 episodes" in caplog.text
+
+
+@pytest.mark.parametrize(
+    ("overrides", "match"),
+    [
+        (["split=custom"], r"split=custom runs the tasks of tasks.scene_seeds=\[...\]"),
+        ([*CUSTOM, "tasks.name=val"], "name that is not train, val, test"),
+        ([*CUSTOM, "tasks.episode_indices=[60]"], r"episode indices \[60\] are outside 0..49"),
+        ([*CUSTOM, "tasks.room_types=[attic]"], r"unknown room type\(s\) \['attic'\]"),
+    ],
+)
+def test_a_bad_custom_task_set_is_a_config_error(tmp_path, overrides, match):
+    cfg = _compose(["agent=random", *overrides, f"output_dir={tmp_path}"])
+    with pytest.raises(ConfigError, match=match):
+        run(cfg, make_sim=_Sim, progress=False)

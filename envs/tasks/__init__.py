@@ -2,7 +2,14 @@
 
 from envs.tasks.generate import EPISODES_PER_SCENE, Task, make_task
 from envs.tasks.schedule import TaskSchedule
-from envs.tasks.splits import SPLITS, TaskKey, scene_seeds, select_tasks, split_tasks
+from envs.tasks.splits import (
+    SPLITS,
+    TaskKey,
+    custom_tasks,
+    scene_seeds,
+    select_tasks,
+    split_tasks,
+)
 
 __all__ = [
     "EPISODES_PER_SCENE",
@@ -11,6 +18,7 @@ __all__ = [
     "TaskKey",
     "TaskSchedule",
     "make_task",
+    "custom_tasks",
     "scene_seeds",
     "select_tasks",
     "split_tasks",

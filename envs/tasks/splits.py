@@ -18,7 +18,15 @@ import numpy as np
 from envs.scenes.layout import ROOM_TYPES
 from envs.tasks.generate import EPISODES_PER_SCENE, Task, make_task
 
-__all__ = ["SPLITS", "TaskKey", "scene_seeds", "filter_tasks", "select_tasks", "split_tasks"]
+__all__ = [
+    "SPLITS",
+    "TaskKey",
+    "custom_tasks",
+    "filter_tasks",
+    "scene_seeds",
+    "select_tasks",
+    "split_tasks",
+]
 
 SPLITS: dict[str, range] = {"train": range(0, 20), "val": range(20, 25), "test": range(25, 30)}
 _ORDER_SEEDS = {"train": 11, "val": 22, "test": 33}
@@ -81,6 +89,59 @@ def split_tasks(split: str) -> tuple[TaskKey, ...]:
         keys += [TaskKey(split, room_type, index, seed, e) for e in range(EPISODES_PER_SCENE)]
     order = np.random.default_rng(_ORDER_SEEDS[split]).permutation(len(keys))
     return tuple(keys[k] for k in order)
+
+
+def custom_tasks(
+    name: str,
+    *,
+    scene_seeds: Sequence[int],
+    room_types: Sequence[str] | None = None,
+    episode_indices: Sequence[int] | None = None,
+) -> tuple[TaskKey, ...]:
+    """A task set of your own: every room type x scene seed x episode index, in that order.
+
+    Any scene seed builds a scene (:func:`~envs.tasks.make_task`); seeds 0-29 are
+    the canonical splits' scenes (train 0-19, val 20-24, test 25-29), so fresh
+    scenes take seeds from 30. The keys' ``split`` is ``name`` (the label records
+    and resumes go by) and their ``scene_index`` is the scene seed itself, so an id
+    reads ``name/room_type/seed/episode``.
+
+    Args:
+        name: the set's label; not a canonical split's name, no ``/``.
+        scene_seeds: keyword-only; scene seeds (non-negative integers).
+        room_types: keyword-only; room types (``None``: all, in ``ROOM_TYPES`` order).
+        episode_indices: keyword-only; RoomR episode indices 0..49 (``None``: all).
+
+    Returns:
+        The task keys.
+
+    Raises:
+        ValueError: for a canonical or malformed name, no or negative or repeated
+            seeds, an unknown room type or an index outside 0..49.
+
+    Examples:
+        >>> keys = custom_tasks("fresh", scene_seeds=[100], room_types=["bedroom"],
+        ...                     episode_indices=[0, 7])
+        >>> [key.id for key in keys]
+        ['fresh/bedroom/100/0', 'fresh/bedroom/100/7']
+    """
+    if not name or "/" in name or name in SPLITS:
+        raise ValueError(
+            f"a custom task set needs a name that is not {', '.join(SPLITS)} and has no '/', "
+            f"got {name!r}"
+        )
+    seeds = [int(seed) for seed in scene_seeds]
+    if not seeds or min(seeds) < 0 or len(set(seeds)) != len(seeds):
+        raise ValueError(f"scene_seeds must be distinct non-negative integers, got {seeds}")
+    types = list(ROOM_TYPES if room_types is None else room_types)
+    episodes = list(range(EPISODES_PER_SCENE) if episode_indices is None else episode_indices)
+    keys = tuple(
+        TaskKey(name, room_type, seed, seed, int(e))
+        for room_type in types
+        for seed in seeds
+        for e in episodes
+    )
+    return filter_tasks(keys, room_types=types, episode_indices=episodes)  # validates both
 
 
 def select_tasks(

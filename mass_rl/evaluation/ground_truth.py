@@ -8,13 +8,26 @@ and the privileged ablations (``search=oracle``), never the method itself.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 
 from envs.sim.world import AgentPose
-from mass_rl.rearrange import GroundTruthChange, GroundTruthOpenable
+from mass_rl.rearrange import (
+    Disagreement,
+    DisagreementScorer,
+    GroundTruthChange,
+    GroundTruthOpenable,
+)
 
-__all__ = ["ground_truth_changes", "ground_truth_openables", "start_frame", "to_agent_frame"]
+__all__ = [
+    "ground_truth_scores",
+    "ground_truth_changes",
+    "ground_truth_openables",
+    "start_frame",
+    "to_agent_frame",
+]
 
 
 def start_frame(task) -> tuple[float, float, float]:
@@ -77,3 +90,41 @@ def ground_truth_openables(task) -> list[GroundTruthOpenable]:
         GroundTruthOpenable(f.name, f.object_type, tuple(p))
         for f, p in zip(specs, points, strict=True)
     ]
+
+
+def ground_truth_scores(task, disagreements: Sequence[Disagreement]) -> dict[str, Any]:
+    """Score the disagreements an agent reported against what ``task``'s shuffle changed.
+
+    The evaluation calls this after the episode (``evaluate.py`` passes it to
+    :func:`mass_rl.evaluation.runner.evaluate` as ``score``), so the agent
+    itself never holds the ground truth.
+
+    Args:
+        task: the episode's task (its hidden state is the ground truth).
+        disagreements: what the agent's map comparison found
+            (:attr:`mass_rl.agent.MassAgent.disagreements`).
+
+    Returns:
+        Record fields: ``disagreement_precision``, ``disagreement_recall``
+        (``None`` when undefined), ``disagreement_per_class`` (see
+        :meth:`~mass_rl.rearrange.DisagreementScorer.score`) and two of the
+        paper's failure reasons (Appendix G) as 0/1: ``failure_wrongly_flagged``
+        (a false positive) and ``failure_missed`` (a false negative).
+
+    Examples:
+        >>> from envs import split_tasks
+        >>> task = split_tasks("val")[0].make()
+        >>> scores = ground_truth_scores(task, [])
+        >>> scores["disagreement_precision"], scores["failure_missed"]
+        (None, 1)
+    """
+    score = DisagreementScorer()(
+        disagreements, ground_truth_changes(task), ground_truth_openables(task)
+    )
+    return {
+        "disagreement_precision": score["precision"],
+        "disagreement_recall": score["recall"],
+        "disagreement_per_class": score["per_class"],
+        "failure_wrongly_flagged": int(score["false_positives"] > 0),
+        "failure_missed": int(score["false_negatives"] > 0),
+    }

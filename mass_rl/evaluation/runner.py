@@ -10,6 +10,10 @@ The simulator and agent are duck-typed (this module imports nothing from
 - ``agent.reset(obs)`` at the start of an episode, ``agent.act(obs) -> action``
   at each step; optionally ``agent.episode_record() -> dict`` after the
   last step: more fields for the episode's record (what the agent found).
+- Optionally ``score(agent, task) -> dict``, given by the caller, after the
+  last step: fields the evaluation computes from the task's ground truth
+  (how well what the agent reported matches what the shuffle changed). The
+  agent itself never holds the ground truth.
 - A task key has ``id``, ``split``, ``room_type``, ``scene_index``,
   ``scene_seed``, ``episode_index`` and ``make() -> task``.
 """
@@ -25,7 +29,10 @@ from tqdm.auto import tqdm
 
 from mass_rl.evaluation.records import EpisodeStore
 
-__all__ = ["RECORD_KEYS", "evaluate", "metric_names", "run_episode"]
+__all__ = ["RECORD_KEYS", "Scorer", "evaluate", "metric_names", "run_episode"]
+
+#: ``score(agent, task) -> fields``: what the evaluation adds to a record from ground truth.
+Scorer = Callable[[Any, Any], Mapping[str, Any]]
 
 # Fields the runner writes itself.
 _RUNNER_KEYS: tuple[str, ...] = (
@@ -46,7 +53,14 @@ RECORD_KEYS: tuple[str, ...] = (*_RUNNER_KEYS, "env")
 _STEP_KEYS = ("episode_return", "steps_walkthrough", "steps_unshuffle", "wall_s")
 
 
-def run_episode(sim: Any, agent: Any, task: Any, *, step_limit: int | None = None) -> dict:
+def run_episode(
+    sim: Any,
+    agent: Any,
+    task: Any,
+    *,
+    step_limit: int | None = None,
+    score: Scorer | None = None,
+) -> dict:
     """Run one two-phase episode to its end.
 
     Args:
@@ -55,10 +69,14 @@ def run_episode(sim: Any, agent: Any, task: Any, *, step_limit: int | None = Non
         task: the task to reset the simulator with.
         step_limit: keyword-only; a safety net: raise if the simulator has not
             ended the episode after this many ``step`` calls. ``None``: no limit.
+        score: keyword-only; ``score(agent, task) -> dict``, called once the
+            episode is over: ground-truth fields about what the agent reported
+            (e.g. :func:`mass_rl.evaluation.ground_truth.ground_truth_scores`).
 
     Returns:
         Every metric of ``sim.episode_metrics()``, the agent's
-        ``episode_record()`` fields if it has that method, ``episode_return``
+        ``episode_record()`` fields if it has that method, then ``score``'s
+        fields, ``episode_return``
         (the sum of the simulator's RoomR rewards), ``steps_walkthrough``,
         ``steps_unshuffle`` (from ``sim.steps_per_phase``) and ``wall_s`` (the
         wall-clock seconds from ``reset`` to the end of the episode).
@@ -92,6 +110,14 @@ def run_episode(sim: Any, agent: Any, task: Any, *, step_limit: int | None = Non
 
     metrics = dict(sim.episode_metrics())
     own = agent.episode_record() if callable(getattr(agent, "episode_record", None)) else {}
+    if score is not None:
+        scored = dict(score(agent, task))
+        if set(scored) & set(own):
+            raise ValueError(
+                f"score fields {sorted(set(scored) & set(own))} clash with the agent's "
+                "episode_record; rename them"
+            )
+        own = {**own, **scored}  # after the agent's own: the order records have always had
     clash = sorted((set(metrics) | set(own)) & {*RECORD_KEYS, *_STEP_KEYS}) + sorted(
         set(metrics) & set(own)
     )
@@ -131,6 +157,7 @@ def evaluate(
     extra_fields: Mapping[str, Any] | None = None,
     on_record: Callable[[dict], None] | None = None,
     step_limit: int | None = None,
+    score: Scorer | None = None,
 ) -> list[dict]:
     """Run every task not yet in ``store``, appending one record per episode.
 
@@ -155,6 +182,8 @@ def evaluate(
         extra_fields: more fields stored in every record (e.g. ``{"env": ...}``).
         on_record: called with each new record right after it is stored.
         step_limit: passed to :func:`run_episode`.
+        score: passed to :func:`run_episode`: ground-truth fields of each
+            record, computed here rather than by the agent.
 
     Returns:
         The records of all ``task_keys`` (resumed and new), in ``task_keys``
@@ -201,7 +230,7 @@ def evaluate(
             bar.set_postfix_str(key.id)
             task = key.make()
             agent = agent_factory(sim, task, key=key) if pass_key else agent_factory(sim, task)
-            result = run_episode(sim, agent, task, step_limit=step_limit)
+            result = run_episode(sim, agent, task, step_limit=step_limit, score=score)
             clash = sorted(set(result) & set(extra))
             if clash:
                 raise ValueError(f"episode metrics {clash} clash with extra_fields")

@@ -1,6 +1,6 @@
 """Evaluate a segmentation checkpoint on val images, and draw what it sees.
 
-Run it as a module with ``key=value`` arguments::
+A Hydra app (``configs/segmentation_eval.yaml``; ``--help`` lists the options)::
 
     python -m mass_rl.evaluation.segmentation checkpoint=checkpoints/segmenter.pt images=500
 
@@ -11,8 +11,9 @@ checkpoint on them and prints JSON lines: ``miou_all``, ``miou_pickupable``,
 ``pixel_accuracy``, one ``iou`` line per class, and one ``threshold_sweep``
 line per confidence threshold (precision and recall of the pixels kept). The
 same lines go to ``out/metrics.jsonl``; ``out/segmentation.png`` shows RGB,
-ground truth, prediction and the prediction kept at the detection threshold
-for the ``show`` views with the most non-structure pixels.
+ground truth, prediction and the prediction kept at the ``threshold`` (black:
+dropped, below it) for the ``show`` views with the most non-structure pixels,
+with a legend of the classes in them.
 """
 
 from __future__ import annotations
@@ -24,61 +25,68 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
+from matplotlib.patches import Patch
+from omegaconf import DictConfig
 
-from envs.show import class_colors
+from envs.cli import ConfigError, run_app
+from envs.show import class_colors, class_handles, new_figure, side_legend
 from envs.tasks import SPLITS
 from mass_rl.perception.images import GroundTruthImages, ImageSetConfig, collect_ground_truth_images
 from mass_rl.perception.learned import LearnedSegmenter
 from mass_rl.perception.training import evaluate_segmenter
 
-__all__ = ["evaluation_records", "main", "parse_args", "save_segmentation_figure"]
+__all__ = ["check_options", "evaluation_records", "main", "save_segmentation_figure"]
 
-DEFAULTS = {
-    "checkpoint": "checkpoints/segmenter.pt",
-    "split": "val",
-    "images": 500,
-    "width": 224,
-    "height": 224,
-    "seed": 1000,
-    "object_view_share": 0.5,
-    "show": 4,
-    "threshold": 0.9,
-    "out": "outputs/segmentation_eval",
+_TYPES = {
+    "checkpoint": str,
+    "split": str,
+    "images": int,
+    "width": int,
+    "height": int,
+    "seed": int,
+    "object_view_share": float,
+    "show": int,
+    "threshold": float,
+    "out": str,
 }
+_KIND_NAMES = {str: "a string", int: "an integer", float: "a number"}
 
 
-def parse_args(argv: Sequence[str]) -> dict:
-    """Parse ``key=value`` arguments; the keys and defaults are those of ``DEFAULTS``.
+def check_options(cfg: DictConfig) -> dict:
+    """Check the options of ``configs/segmentation_eval.yaml`` (``cfg``).
+
+    Args:
+        cfg: the composed config.
+
+    Returns:
+        The options as a plain dict, numbers as their types.
 
     Raises:
-        ValueError: for a malformed argument, an unknown key or a bad value.
+        ConfigError: for a value of the wrong type or out of range.
 
     Examples:
-        >>> parse_args(["images=20"])["images"], parse_args([])["split"]
+        >>> from envs.cli import compose_config
+        >>> options = check_options(compose_config("segmentation_eval", ["images=20"]))
+        >>> options["images"], options["split"]
         (20, 'val')
     """
-    args = dict(DEFAULTS)
-    for arg in argv:
-        key, sep, value = arg.partition("=")
-        if not sep or key not in DEFAULTS:
-            raise ValueError(
-                f"arguments are key=value with key in {', '.join(DEFAULTS)}; got {arg!r}"
-            )
-        try:
-            args[key] = type(DEFAULTS[key])(value)
-        except ValueError:
-            raise ValueError(
-                f"{key} must be a {type(DEFAULTS[key]).__name__}, got {value!r}"
-            ) from None
-    if args["split"] not in SPLITS:
-        raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {args['split']!r}")
-    if min(args["images"], args["width"], args["height"]) < 1 or args["show"] < 0:
-        raise ValueError("images, width and height must be >= 1 and show >= 0")
-    if not 0 <= args["threshold"] <= 1:
-        raise ValueError(f"threshold must be in [0, 1], got {args['threshold']}")
-    return args
+    options = {}
+    for key, kind in _TYPES.items():
+        value = cfg[key]
+        # YAML's 1 is a fine float; a bool is no number, a float no integer.
+        if isinstance(value, bool) or not isinstance(
+            value, (int, float) if kind is float else kind
+        ):
+            raise ConfigError(f"{key} must be {_KIND_NAMES[kind]}, got {value!r}")
+        options[key] = kind(value)
+    if options["split"] not in SPLITS:
+        raise ConfigError(f"split must be one of {', '.join(SPLITS)}, got {options['split']!r}")
+    if min(options["images"], options["width"], options["height"]) < 1 or options["show"] < 0:
+        raise ConfigError("images, width and height must be >= 1 and show >= 0")
+    for key in ("threshold", "object_view_share"):
+        if not 0 <= options[key] <= 1:
+            raise ConfigError(f"{key} must be in [0, 1], got {options[key]}")
+    return options
 
 
 def evaluation_records(metrics: dict) -> list[dict]:
@@ -102,9 +110,23 @@ def save_segmentation_figure(
     *,
     count: int,
     threshold: float,
+    title: str = "",
 ) -> None:
-    """RGB, ground truth, prediction and the prediction kept at ``threshold`` (black: dropped),
-    one row per image, for the ``count`` views of the first shard with most to segment."""
+    """Draw RGB, ground truth, prediction and the prediction kept at ``threshold``, a row a view.
+
+    The rows are the ``count`` views of the first shard with the most
+    non-structure pixels; in the last column, black marks the pixels dropped
+    (predicted with a confidence below ``threshold``). A legend names the
+    classes of the ground truth and the predictions shown, most pixels first.
+
+    Args:
+        path: the PNG to write.
+        data: the image set.
+        segmenter: the segmenter to draw the predictions of.
+        count: keyword-only; how many views (rows).
+        threshold: keyword-only; the confidence the last column keeps.
+        title: keyword-only; the figure's title.
+    """
     colors = class_colors()
     shard = data.shard(0)
     # The views with the most non-structure pixels: where there is something to segment.
@@ -115,39 +137,50 @@ def save_segmentation_figure(
     seg = segmenter(
         tensors["rgb"], tensors["depth"].float(), tensors["intrinsics"], tensors["pose"]
     )
-    fig = Figure(figsize=(12, 3 * count))
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(count, 4, squeeze=False)
+    predicted, kept = seg.class_index.numpy(), (seg.confidence >= threshold).numpy()
+    fig = new_figure((15, 3 * count + 0.6))
+    grid = fig.add_gridspec(count, 5, width_ratios=(1, 1, 1, 1, 1.1))
+    axes = np.array([[fig.add_subplot(grid[r, c]) for c in range(4)] for r in range(count)])
+    legend_ax = fig.add_subplot(grid[:, 4])  # a column of its own: the legend spans the rows
+    legend_ax.axis("off")
+    titles = ("RGB", "ground truth", "prediction", f"kept: confidence >= {threshold}")
     for row in range(count):
-        predicted = colors[seg.class_index[row].numpy()]
-        kept = np.where((seg.confidence[row] >= threshold).numpy()[..., None], predicted, 0.0)
-        panels = (shard["rgb"][row], colors[shard["label"][row]], predicted, kept)
-        titles = ("RGB", "ground truth", "prediction", f"kept at confidence >= {threshold}")
-        for ax, image, title in zip(axes[row], panels, titles, strict=True):
+        shown = np.where(kept[row][..., None], colors[predicted[row]], 0.0)
+        panels = (shard["rgb"][row], colors[shard["label"][row]], colors[predicted[row]], shown)
+        for ax, image, name in zip(axes[row], panels, titles, strict=True):
             ax.imshow(image, interpolation="nearest")
-            ax.set_title(title, fontsize=9)
+            ax.set_title(name, fontsize=9)
             ax.axis("off")
+    pixels = np.bincount(
+        np.concatenate([shard["label"].ravel(), predicted.ravel()]), minlength=len(colors)
+    )
+    classes = [int(c) for c in np.argsort(-pixels, kind="stable") if pixels[c] > 0]
+    dropped = Patch(facecolor="black", label=f"dropped: confidence < {threshold}")
+    sections = {
+        "last column": [dropped],
+        "classes (truth and prediction), most pixels first": class_handles(classes, limit=36),
+    }
+    side_legend(legend_ax, sections, anchor=(0.0, 1.0))
+    fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=80)
+    fig.savefig(path, dpi=80, bbox_inches="tight")
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """Command-line entry (see the module docstring); 0 on success, 2 on bad arguments."""
+def _run(cfg: DictConfig) -> None:
+    options = check_options(cfg)
     try:
-        args = parse_args(sys.argv[1:] if argv is None else argv)
-        segmenter = LearnedSegmenter(checkpoint=args["checkpoint"])
+        segmenter = LearnedSegmenter(checkpoint=options["checkpoint"])
     except (ValueError, FileNotFoundError) as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    out = Path(args["out"])
+        raise ConfigError(f"checkpoint: {error}") from None
+    out = Path(options["out"])
     config = ImageSetConfig(
-        split=args["split"],
-        images=args["images"],
-        width=args["width"],
-        height=args["height"],
-        shard_size=min(500, args["images"]),
-        object_view_share=args["object_view_share"],
-        seed=args["seed"],
+        split=options["split"],
+        images=options["images"],
+        width=options["width"],
+        height=options["height"],
+        shard_size=min(500, options["images"]),
+        object_view_share=options["object_view_share"],
+        seed=options["seed"],
     )
     collect_ground_truth_images(out / "images", config)
     data = GroundTruthImages(out / "images")
@@ -155,15 +188,37 @@ def main(argv: Sequence[str] | None = None) -> int:
     with (out / "metrics.jsonl").open("w") as file:
         for record in records:
             line = json.dumps(
-                {"checkpoint": args["checkpoint"], "images": args["images"], **record}
+                {"checkpoint": options["checkpoint"], "images": options["images"], **record}
             )
             print(line)
             file.write(line + "\n")
-    save_segmentation_figure(
-        out / "segmentation.png", data, segmenter, count=args["show"], threshold=args["threshold"]
-    )
-    print(f"wrote {out / 'metrics.jsonl'} and {out / 'segmentation.png'}", file=sys.stderr)
-    return 0
+    written = [out / "metrics.jsonl"]
+    if options["show"]:
+        written.append(out / "segmentation.png")
+        miou = next(r["value"] for r in records if r["name"] == "miou_all")
+        save_segmentation_figure(
+            written[-1],
+            data,
+            segmenter,
+            count=options["show"],
+            threshold=options["threshold"],
+            title=f"{options['checkpoint']} on {options['images']} {options['split']} images "
+            f"(mIoU {miou:.3f}): the {options['show']} views with the most to segment",
+        )
+    print(f"wrote {' and '.join(str(p) for p in written)}", file=sys.stderr)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Command-line entry (see the module docstring).
+
+    Args:
+        argv: ``key=value`` overrides of ``configs/segmentation_eval.yaml``;
+            ``None``: the command line (Hydra: ``--help`` lists the options).
+
+    Returns:
+        The exit status: 0 on success, 2 on a bad option or checkpoint.
+    """
+    return run_app("segmentation_eval", _run, argv)
 
 
 if __name__ == "__main__":

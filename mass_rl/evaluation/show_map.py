@@ -1,58 +1,71 @@
 """Look at a walkthrough map: the top-down semantic voxel map beside the room's true plan.
 
-Run it as a module with ``key=value`` arguments (those of ``python -m envs.show``)::
+A Hydra app (``configs/show_map.yaml``: the options of ``python -m envs.show``;
+``--help`` lists them)::
 
     python -m mass_rl.evaluation.show_map split=val scene=0 episode=0 out=DIR
+    python -m mass_rl.evaluation.show_map scene=bedroom/2 video=true out=DIR
 
 It runs one walkthrough of the task in :class:`envs.RearrangeEnv` with
 :class:`~mass_rl.transforms.SemanticMapTransform` fed by ground-truth
 segmentation, and writes ``walkthrough_map.png``: on the left the room's
 plan (furniture, objects at their goals, the agent's start), on the right the
-map's top-down view at 5 cm, each cell coloured by its most likely class and
+map's top-down view, one cell per voxel column, coloured by its most likely
+class, the free floor it saw in pale yellow and what it never saw in dark grey,
 drawn in the same world frame (the map lives in the start-relative frame; the
 figure rotates it back using the start pose). The walkthrough is an oracle
 coverage route: it visits viewpoints spread over the reachable floor (ground
-truth) and looks around at each, within RoomR's 250 steps.
+truth) and looks around at each, within RoomR's 250 steps. With
+``video=true`` it also writes ``walkthrough_map.mp4``: a frame per step, the
+RGB and depth beside the map as it grows (:mod:`mass_rl.evaluation.video`).
 """
 
 from __future__ import annotations
 
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import numpy as np
 import torch
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.patches import Patch
+from matplotlib.patches import Rectangle
 from matplotlib.transforms import Affine2D
+from omegaconf import DictConfig
 from tensordict import TensorDictBase
 from torchrl.envs import TransformedEnv
 
-from envs import ACTIONS, CLASSES, RearrangeEnv, TaskKey
+from envs import ACTIONS, RearrangeEnv, TaskKey
+from envs.cli import run_app
 from envs.expert import plan_actions
-from envs.show import class_colors, draw_plan, parse_args
+from envs.show import draw_plan, episode_options, new_figure, plan_handles, side_legend
 from envs.sim.world import AgentPose
 from envs.tasks import scene_seeds
 from mass_rl.evaluation.ground_truth import start_frame
+from mass_rl.evaluation.top_down import draw_top_down, map_legend
+from mass_rl.evaluation.video import MapVideo, ground_truth_window
 from mass_rl.mapping import SemanticVoxelMap
 from mass_rl.transforms import ground_truth_map_transform
 
 __all__ = [
     "FILE",
-    "draw_top_down",
+    "VIDEO_FILE",
     "main",
     "oracle_coverage_walkthrough",
     "render_oracle_walkthrough_map",
 ]
 
 FILE = "walkthrough_map.png"
-CELL = 0.05  # metres per top-down cell in the figure
+VIDEO_FILE = "walkthrough_map.mp4"
 LOOK_DOWN = 2  # pitch index: 30 degrees down, where most objects are in view
 
 
-def oracle_coverage_walkthrough(env, td: TensorDictBase, *, viewpoints: int = 8) -> int:
+def oracle_coverage_walkthrough(
+    env,
+    td: TensorDictBase,
+    *,
+    viewpoints: int = 8,
+    on_step: Callable[[TensorDictBase, str], None] | None = None,
+) -> int:
     """Walk the env's walkthrough along an oracle coverage route, then end it with ``done``.
 
     The route visits ``viewpoints`` reachable cells chosen by farthest-point
@@ -63,6 +76,9 @@ def oracle_coverage_walkthrough(env, td: TensorDictBase, *, viewpoints: int = 8)
         env: a :class:`envs.RearrangeEnv`, possibly inside a ``TransformedEnv``.
         td: the tensordict its ``reset()`` returned.
         viewpoints: keyword-only; how many cells to visit.
+        on_step: keyword-only; called as ``on_step(td, action_name)`` after
+            every walkthrough step but the final ``done`` (whose observation is
+            the unshuffle's), e.g. to record a video.
 
     Returns:
         The walkthrough steps taken, ``done`` included.
@@ -77,6 +93,8 @@ def oracle_coverage_walkthrough(env, td: TensorDictBase, *, viewpoints: int = 8)
                 break
             td = _step(env, td, name)
             steps += 1
+            if on_step is not None:
+                on_step(td, name)
     _step(env, td, "done")
     return steps + 1
 
@@ -98,8 +116,8 @@ def _step(env, td: TensorDictBase, name: str) -> TensorDictBase:
 
 
 def render_oracle_walkthrough_map(
-    key: TaskKey, out: Path, *, width: int = 224, height: int = 224
-) -> Path:
+    key: TaskKey, out: Path, *, width: int = 224, height: int = 224, video: bool = False
+) -> list[Path]:
     """Run an oracle walkthrough of ``key``'s task and write the map-beside-plan PNG.
 
     Args:
@@ -107,33 +125,60 @@ def render_oracle_walkthrough_map(
         out: the output folder (created).
         width: keyword-only; render width in pixels.
         height: keyword-only; render height in pixels.
+        video: keyword-only; also write :data:`VIDEO_FILE`, a frame per step.
 
     Returns:
-        The PNG's path.
+        The paths written: the PNG, then the video if any.
     """
     env = TransformedEnv(
         RearrangeEnv(tasks=key, width=width, height=height, privileged=True),
         ground_truth_map_transform(),
     )
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / FILE]
     try:
-        steps = oracle_coverage_walkthrough(env, env.reset())
-        sim, vmap = env.base_env.sim, env.transform.voxel_map(0, 0)
-        out.mkdir(parents=True, exist_ok=True)
-        path = out / FILE
+        td = env.reset()
+        sim = env.base_env.sim
+        on_step, film = None, None
+        if video:
+            paths.append(out / VIDEO_FILE)
+            film = _WalkthroughFilm(env, td, paths[-1], ground_truth_window(sim.task))
+            on_step = film.on_step
+        steps = oracle_coverage_walkthrough(env, td, on_step=on_step)
+        if film is not None:
+            film.close()
         _ground_truth_figure(
-            sim, vmap, title=f"{key.id}: oracle walkthrough, {steps} steps", path=path
+            sim,
+            env.transform.voxel_map(0, 0),
+            title=f"{key.id}: walkthrough map after an oracle coverage walk of {steps} steps",
+            path=paths[0],
         )
     finally:
         env.close()
-    return path
+    return paths
+
+
+class _WalkthroughFilm:
+    """The walkthrough's video: a frame at the reset, then one per step."""
+
+    def __init__(self, env, td: TensorDictBase, path: Path, window: tuple):
+        self.env, self.video, self.steps = env, MapVideo(path, window=window), 0
+        self.video.add(td, env.transform.voxel_map(0, 0), header="walkthrough step 0: reset")
+
+    def on_step(self, td: TensorDictBase, action: str) -> None:
+        self.steps += 1
+        header = f"walkthrough step {self.steps}: after {action}"
+        self.video.add(td, self.env.transform.voxel_map(0, 0), header=header)
+
+    def close(self) -> Path:
+        return self.video.close()
 
 
 def _ground_truth_figure(sim, vmap: SemanticVoxelMap, *, title: str, path: Path) -> None:
     task = sim.task
-    fig = Figure(figsize=(16, 7.5))
-    FigureCanvasAgg(fig)
+    fig = new_figure((17, 7.5))
     plan_ax, map_ax = fig.subplots(1, 2)
-    draw_plan(plan_ax, task, sim.world.free, title="ground-truth plan", legend=False)
+    draw_plan(plan_ax, task, sim.world.free, title="ground-truth plan (goal state)", legend=False)
     classes = _draw_map(map_ax, vmap, task)
     map_ax.set_xlim(plan_ax.get_xlim())
     map_ax.set_ylim(plan_ax.get_ylim())
@@ -141,78 +186,58 @@ def _ground_truth_figure(sim, vmap: SemanticVoxelMap, *, title: str, path: Path)
     map_ax.set_xlabel("x (m)")
     map_ax.set_title(
         f"walkthrough map: {vmap.num_voxels} voxels, {vmap.nbytes / 1e6:.1f} MB\n"
-        "top-down max over 0.025-2.5 m, most likely class per 5 cm cell",
+        f"from above: most likely class per {vmap.grid.voxel_size * 100:.0f} cm column "
+        "over 0.025-2.5 m",
         fontsize=9,
     )
-    colors = class_colors()
-    handles = [Patch(color=colors[c], label=CLASSES[c]) for c in classes[:24]]
-    map_ax.legend(handles=handles, loc="upper left", bbox_to_anchor=(1.02, 1.0), fontsize=7)
+    sections = {"plan (left, ground truth)": plan_handles(), **map_legend(classes)}
+    side_legend(map_ax, sections)
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=100, bbox_inches="tight")
 
 
 def _draw_map(ax, vmap: SemanticVoxelMap, task) -> list[int]:
-    """Draw the top-down map in world metres; the classes drawn, most cells first."""
+    """Draw the top-down map in world metres, inside the room's walls; the classes drawn."""
     shown, classes = draw_top_down(ax, vmap)
     x, y, yaw = start_frame(task)
     shown.set_transform(Affine2D().rotate(yaw).translate(x, y) + ax.transData)
+    walls = Rectangle((0, 0), task.scene.width, task.scene.depth, fill=False, lw=1.5, ec="k")
+    ax.add_patch(walls)
     return classes
 
 
-def draw_top_down(ax, vmap: SemanticVoxelMap) -> tuple:
-    """Draw a map's most likely class per 5 cm cell, in its own (start-relative) metres.
-
-    Args:
-        ax: a matplotlib axes.
-        vmap: the map (top-down max over 0.025-2.5 m).
-
-    Returns:
-        The image artist and the classes drawn, most cells first.
-    """
-    top = vmap.top_down(cell_size=CELL).numpy()  # (C, X, Y) in the start-relative frame
-    best, mass = top.argmax(0), top.max(0)
-    image = np.ones((*best.T.shape, 4))
-    image[..., :3] = class_colors()[best.T]
-    image[..., 3] = np.where(mass.T > 0, 1.0, 0.0)
-    lower, upper = vmap.grid.lower, vmap.grid.upper
-    shown = ax.imshow(
-        image,
-        extent=(lower[0], upper[0], lower[1], upper[1]),
-        origin="lower",
-        interpolation="nearest",
-    )
-    counts = np.bincount(best[mass > 0].ravel(), minlength=len(CLASSES))
-    return shown, [int(c) for c in np.argsort(-counts) if counts[c] > 0]
+def _run(cfg: DictConfig) -> None:
+    options = episode_options(cfg)
+    room_type, seed = scene_seeds(options["split"])[options["scene"]]
+    index = options["scene"] % (len(scene_seeds(options["split"])) // 4)
+    key = TaskKey(options["split"], room_type, index, seed, options["episode"])
+    for path in render_oracle_walkthrough_map(
+        key,
+        options["out"],
+        width=options["width"],
+        height=options["height"],
+        video=options["video"],
+    ):
+        print(path)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Command-line entry: write the walkthrough-map PNG of one split task.
+    """Command-line entry: write the walkthrough-map PNG (and video) of one split task.
 
     Args:
-        argv: ``key=value`` arguments (``split``, ``scene``, ``episode``,
-            ``out``, ``width``, ``height``); ``sys.argv[1:]`` when ``None``.
+        argv: ``key=value`` overrides of ``configs/show_map.yaml`` (those of
+            ``python -m envs.show``); ``None``: the command line (Hydra:
+            ``--help`` lists the options).
 
     Returns:
-        The exit status: 0 on success, 2 on bad arguments.
+        The exit status: 0 on success, 2 on a bad option.
 
     Examples:
         >>> main(["split=val", "scene=0", "episode=0", "out=/tmp/map"])  # doctest: +SKIP
         0
     """
-    argv = sys.argv[1:] if argv is None else list(argv)
-    try:
-        args = parse_args(argv)
-    except ValueError as error:
-        print(f"error: {error}", file=sys.stderr)
-        return 2
-    room_type, seed = scene_seeds(args["split"])[args["scene"]]
-    index = args["scene"] % (len(scene_seeds(args["split"])) // 4)
-    key = TaskKey(args["split"], room_type, index, seed, args["episode"])
-    print(
-        render_oracle_walkthrough_map(key, args["out"], width=args["width"], height=args["height"])
-    )
-    return 0
+    return run_app("show_map", _run, argv)
 
 
 if __name__ == "__main__":

@@ -2,34 +2,46 @@
 
 from __future__ import annotations
 
+import inspect
+
 import numpy as np
 import pytest
 
 from envs import RearrangeSim, split_tasks
 from envs.sim.actions import action_index
 from mass_rl.agent import PICKUPABLE, MassAgent
-from mass_rl.evaluation.ground_truth import ground_truth_changes, ground_truth_openables
+from mass_rl.evaluation.ground_truth import (
+    ground_truth_changes,
+    ground_truth_openables,
+    ground_truth_scores,
+)
 from mass_rl.evaluation.runner import run_episode
 from mass_rl.perception import GroundTruthSegmenter
+from mass_rl.rearrange import DisagreementScorer
 from mass_rl.search import make_search_policy
 
 
 def _oracle_agent(task, **options) -> MassAgent:
-    moved, opened = ground_truth_changes(task), ground_truth_openables(task)
+    moved = ground_truth_changes(task)
     targets = {0: [m.goal_position for m in moved], 1: [m.current_position for m in moved]}
     return MassAgent(
         segmenter=GroundTruthSegmenter(),
         search=make_search_policy("oracle", targets=targets),
-        ground_truth=(moved, opened),
         **options,
     )
+
+
+def _score(agent: MassAgent, task) -> dict:
+    """The evaluation's ground-truth scores (evaluate.py's, for agent=mass)."""
+    return ground_truth_scores(task, agent.disagreements)
 
 
 def test_gt_segmentation_and_oracle_search_put_an_object_back():
     task = next(k for k in split_tasks("val") if k.id == "val/bedroom/2/24").make()
     sim = RearrangeSim(width=96, height=96, privileged=True)
+    agent = _oracle_agent(task)
     try:
-        record = run_episode(sim, _oracle_agent(task), task)
+        record = run_episode(sim, agent, task, score=_score)
     finally:
         sim.close()
     assert record["steps_walkthrough"] < 250 and record["steps_unshuffle"] < 500, "ends with done"
@@ -39,6 +51,21 @@ def test_gt_segmentation_and_oracle_search_put_an_object_back():
     statuses = {fix["status"] for fix in record["fixes"]}
     assert "placed" in statuses
     assert record["failure_missed"] in (0, 1) and record["failure_out_of_time"] == 0
+    # The agent reports its disagreements; the evaluation scores them, the agent cannot.
+    assert record["disagreements"] == len(agent.disagreements)
+    moved, opened = ground_truth_changes(task), ground_truth_openables(task)
+    score = DisagreementScorer()(agent.disagreements, moved, opened)
+    assert record["disagreement_precision"] == score["precision"]
+    assert record["disagreement_recall"] == score["recall"]
+    assert record["failure_wrongly_flagged"] == int(score["false_positives"] > 0)
+    assert not {"disagreement_precision", "failure_missed"} & set(agent.episode_record())
+
+
+def test_the_agent_takes_no_ground_truth():
+    """Ground truth stays out of the agent: no argument or attribute carries it (issue 20)."""
+    agent = _oracle_agent(split_tasks("val")[0].make())
+    names = [*inspect.signature(MassAgent).parameters, *vars(agent)]
+    assert not [name for name in names if "oracle" in name or "truth" in name]
 
 
 class _FullRecomputeAgent(MassAgent):

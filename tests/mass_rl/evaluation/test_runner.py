@@ -169,6 +169,45 @@ def test_run_episode_rejects_clashing_metric_names():
         run_episode(Clash(), FakeAgent(k=1), fake_keys(1)[0].make())
 
 
+class ReportingAgent(FakeAgent):
+    """Reports what it found; it holds no ground truth to score that with."""
+
+    def episode_record(self):
+        return {"found": self.acts, "failure_rearrange": 0}
+
+
+def test_the_evaluation_scores_what_the_agent_reported():
+    """``score`` gets the agent and the task after the episode; its fields follow the agent's."""
+    task = fake_keys(2)[1].make()
+    seen = []
+
+    def score(agent, task):
+        seen.append((agent.acts, task))
+        return {"precision": 0.5, "failure_missed": 1}
+
+    agent = ReportingAgent(k=2)
+    record = run_episode(FakeSim(), agent, task, score=score)
+    assert seen == [(6, task)], "once, after the last step"
+    keys = list(record)
+    assert keys[keys.index("found") :][:4] == [
+        "found",
+        "failure_rearrange",
+        "precision",
+        "failure_missed",
+    ]
+    with pytest.raises(ValueError, match="clash with the agent's episode_record"):
+        run_episode(FakeSim(), ReportingAgent(k=1), task, score=lambda a, t: {"found": 0})
+
+
+def test_evaluate_passes_score_to_every_episode(tmp_path):
+    def score(agent, task):
+        return {"judged": task.episode_index}
+
+    store = EpisodeStore(tmp_path / "episodes.jsonl")
+    records = _evaluate(store, fake_keys(3), score=score)
+    assert [r["judged"] for r in records] == [0, 1, 2]
+
+
 def _evaluate(store, keys, factory=None, **kwargs):
     sim = FakeSim()
     factory = factory or (lambda sim, task: FakeAgent(k=1 + task.episode_index))

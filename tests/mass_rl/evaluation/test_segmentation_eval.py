@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from envs import CLASSES
+from envs.cli import ConfigError, compose_config
 from mass_rl.evaluation import segmentation
 from mass_rl.perception import LearnedSegmenter
 from mass_rl.perception.learned import save_checkpoint
@@ -32,9 +33,18 @@ def test_bad_arguments_exit_2(tmp_path, capsys):
     assert segmentation.main(["images=0"]) == 2
     assert segmentation.main(["colour=red"]) == 2
     assert segmentation.main([f"checkpoint={tmp_path / 'missing.pt'}"]) == 2
-    assert "error:" in capsys.readouterr().err
-    with pytest.raises(ValueError, match="threshold"):
-        segmentation.parse_args(["threshold=2"])
+    assert capsys.readouterr().err.count("error: ") == 3
+    for bad, match in [
+        ("threshold=2", "threshold"),
+        ("images=many", "images must be an integer"),
+        ("split=dev", "split"),
+        ("object_view_share=-1", "object_view_share"),
+    ]:
+        with pytest.raises(ConfigError, match=match):
+            segmentation.check_options(compose_config("segmentation_eval", [bad]))
+    assert segmentation.check_options(compose_config("segmentation_eval", ["threshold=1"]))[
+        "threshold"
+    ] == pytest.approx(1.0)
 
 
 def test_the_shipped_checkpoint_loads_for_this_class_table():
