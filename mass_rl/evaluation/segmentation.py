@@ -19,6 +19,7 @@ with a legend of the classes in them.
 from __future__ import annotations
 
 import json
+import logging
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -36,6 +37,8 @@ from mass_rl.perception.learned import LearnedSegmenter
 from mass_rl.perception.training import evaluate_segmenter
 
 __all__ = ["check_options", "evaluation_records", "main", "save_segmentation_figure"]
+
+_log = logging.getLogger(__name__)  # status lines; the JSON lines on stdout are the output
 
 _TYPES = {
     "checkpoint": str,
@@ -205,7 +208,7 @@ def _run(cfg: DictConfig) -> None:
             title=f"{options['checkpoint']} on {options['images']} {options['split']} images "
             f"(mIoU {miou:.3f}): the {options['show']} views with the most to segment",
         )
-    print(f"wrote {' and '.join(str(p) for p in written)}", file=sys.stderr)
+    _log.info("wrote %s", " and ".join(str(p) for p in written))
 
 
 def main(argv: Sequence[str] | None = None) -> int:
