@@ -34,11 +34,11 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 METRICS = ("prop_fixed_strict", "success", "energy_prop")
 #: The baselines and how each is trained and evaluated (``{out}``: its training run).
+PPO_EVAL = ["agent=ppo", "agent.checkpoint={out}/policy.pt", "env.width=64", "env.height=64"]
 METHODS = {
-    "ppo": {
-        "train": ["algo=ppo"],
-        "eval": ["agent=ppo", "agent.checkpoint={out}/policy.pt", "env.width=64", "env.height=64"],
-    },
+    "ppo": {"train": ["algo=ppo"], "eval": PPO_EVAL},
+    # The paper's "VRR + Map": the agent keeps the map as in training (its checkpoint says how).
+    "ppo_map": {"train": ["algo=ppo", "env.map=true"], "eval": PPO_EVAL},
     "ppo_search": {
         "train": ["algo=ppo_search"],
         "eval": [
@@ -167,7 +167,9 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--episodes", type=int, default=100, help="val episodes per row (default 100)"
     )
-    parser.add_argument("--methods", default="ppo,ppo_search", help="baselines, comma-separated")
+    parser.add_argument(
+        "--methods", default="ppo,ppo_map,ppo_search", help="baselines, comma-separated"
+    )
     parser.add_argument(
         "--runs", default="outputs/comparison", help="training and evaluation outputs"
     )
