@@ -309,12 +309,12 @@ def train_ppo_loop(
         if collector is not None:
             collector.shutdown()
     rows = _read_jsonl(curve_path)
-    metrics = {
+    metrics = {  # the last row's statistics, then the run's own counts (they win)
+        **{k: v for k, v in (rows[-1] if rows else {}).items() if k != "iteration"},
         "sim_steps": budget.used,
         "iterations": state["iteration"],
         "resumed_from_iteration": state["resumed_from"],
         "wall_s": round(time.perf_counter() - start, 1),
-        **{k: v for k, v in (rows[-1] if rows else {}).items() if k != "iteration"},
     }
     write_json_atomic(out / "metrics.json", metrics)
     return metrics

@@ -64,6 +64,12 @@ def test_cartpole_trains_to_the_budget(tmp_path):
     assert all(torch.isfinite(torch.tensor(row["loss_critic"])) for row in rows)
     checkpoint = read_policy_checkpoint(tmp_path / "policy.pt")
     assert checkpoint["sim_steps"] == 1000
+    # A crash after the last checkpoint, before its curve row: the rerun reports the
+    # checkpoint's counts, not the last row's.
+    curve = tmp_path / "curve.jsonl"
+    curve.write_text("".join(line + "\n" for line in curve.read_text().splitlines()[:-1]))
+    again = train_cartpole(tmp_path, frames=1000, **SMALL)
+    assert again["sim_steps"] == 1000 and again["iterations"] == 4
 
 
 def _run(out: Path, frames: int) -> subprocess.Popen:
