@@ -23,10 +23,17 @@ agent's builder gets neither that simulator (only its :class:`PublicSim`) nor
 the task. Scores that need ground truth (``disagreement_precision``, ...) are
 computed here, from the task, after each episode: no agent holds ground truth.
 
+Episodes run in ``launcher.workers`` processes of this machine (``launcher=local``;
+default ``auto``: one per core, never more than the episodes left; ``1``: in
+this process, no worker), each with its own simulator, built once; the
+records are the same whatever their number, but for ``wall_s``
+(docs/scaling.md).
+
 Writes ``output_dir/episodes.jsonl`` (one record per episode) and
 ``output_dir/summary.json`` (``{"episodes": N, "metrics": {name: {"mean": m,
-"ci68": h}}}``, rewritten after every episode), then prints the table.
-Rerunning with the same ``output_dir`` resumes: finished episodes are skipped.
+"ci68": h}}}``, rewritten after every episode), then prints the table. This
+process alone writes them, a record as it arrives from a worker. Rerunning
+with the same ``output_dir`` resumes: finished episodes are skipped.
 """
 
 from __future__ import annotations
@@ -34,28 +41,32 @@ from __future__ import annotations
 import functools
 import hashlib
 import logging
+import os
 from collections.abc import Callable, Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import hydra
-import torch
 from omegaconf import DictConfig, OmegaConf
 
 from envs.cli import ConfigError, exit_on_config_error
 from mass_rl.evaluation import (
     EpisodeStore,
-    evaluate,
+    episode_record,
     format_table,
     metric_names,
+    record_episodes,
+    run_episode,
     summarize,
     to_jsonable,
     write_json_atomic,
 )
+from mass_rl.evaluation.launcher import process_map
 
 __all__ = [
     "AGENTS",
+    "LAUNCHERS",
     "SPLITS",
     "AgentSpec",
     "ConfigError",
@@ -70,6 +81,9 @@ SPLITS: tuple[str, ...] = ("train", "val", "test")
 # and in its run log (``hydra/job_logging=disabled`` silences it). The table is the output.
 _log = logging.getLogger("evaluate")
 CUSTOM_SPLIT = "custom"  # split=custom: the tasks of the config's ``tasks`` group
+#: ``launcher.name`` choices (``configs/launcher/<name>.yaml``): where episodes run.
+LAUNCHERS: tuple[str, ...] = ("local",)
+AUTO_WORKERS = "auto"  # launcher.workers=auto: one worker process per core
 
 
 @dataclass(frozen=True)
@@ -350,9 +364,10 @@ def validate_config(
 
     Raises:
         ConfigError: (a ``ValueError``) naming the bad key and the valid
-            choices: an unknown split or agent, ``episodes`` outside
-            ``1..available``, an empty ``output_dir``, or a non-positive
-            image size or step budget.
+            choices: an unknown split, agent or launcher, ``episodes`` outside
+            ``1..available``, an empty ``output_dir``, a non-positive image
+            size or step budget, or ``launcher.workers`` neither a positive
+            integer nor ``auto``.
 
     Examples:
         >>> cfg = OmegaConf.create({"split": "val", "episodes": 0, "agent": {"name": "expert"}})
@@ -382,6 +397,34 @@ def validate_config(
             _positive_int(env[key], f"env.{key}")
         if not 0 < float(env.fov_deg) < 180:
             raise ConfigError(f"env.fov_deg must be in (0, 180), got {env.fov_deg}")
+    if "launcher" in cfg:
+        _validate_launcher(cfg.launcher)
+
+
+def _validate_launcher(launcher: DictConfig) -> None:
+    if launcher.get("name") not in LAUNCHERS:
+        raise ConfigError(
+            f"unknown launcher {launcher.get('name')!r}; valid launchers: {', '.join(LAUNCHERS)}"
+        )
+    workers = launcher.get("workers")
+    if workers != AUTO_WORKERS and (
+        isinstance(workers, bool) or not isinstance(workers, int) or workers < 1
+    ):
+        raise ConfigError(
+            f"launcher.workers must be a positive integer or {AUTO_WORKERS}, got {workers!r}"
+        )
+
+
+def _workers(cfg: DictConfig, left: int) -> int:
+    """How many processes run the ``left`` episodes (1: this one, no worker process).
+
+    ``launcher.workers``, ``auto`` for one per core this process may use (its CPU
+    affinity, which containers and ``taskset`` narrow), never more than there are
+    episodes left; a config without a ``launcher`` runs here.
+    """
+    workers = (cfg.get("launcher") or {}).get("workers", 1)
+    wanted = len(os.sched_getaffinity(0)) if workers == AUTO_WORKERS else int(workers)
+    return max(1, min(wanted, left))
 
 
 def _check_resumable(
@@ -390,13 +433,112 @@ def _check_resumable(
     """Refuse to mix episodes of another configuration into one output_dir."""
     want = {"split": split, "agent": to_jsonable(agent_config), "env": to_jsonable(env_config)}
     for record in store.records():
-        for field, value in want.items():
-            if record.get(field) != value:
+        for name, value in want.items():
+            if record.get(name) != value:
                 raise ConfigError(
-                    f"{store.path} already holds episodes with {field}={record.get(field)!r}, "
-                    f"but this run has {field}={value!r}; use another output_dir "
+                    f"{store.path} already holds episodes with {name}={record.get(name)!r}, "
+                    f"but this run has {name}={value!r}; use another output_dir "
                     "(or delete that one) to start afresh"
                 )
+
+
+@dataclass
+class _EpisodeRunner:
+    """One process's share of the evaluation: a task key in, its episode's record out.
+
+    Picklable, so that each worker process of ``launcher=local`` gets its own
+    and builds its own simulator once, at its first episode;
+    ``launcher.workers=1`` runs the same one in the driver. A record depends
+    on nothing but its key and the config, not on which process ran it nor
+    after which episode: the agent is built for each episode and seeded by
+    :func:`episode_seed`, and ``sim.reset(task)`` puts the room in the task's
+    state. The episode's figure and video are written here, where the agent
+    lives.
+
+    Args:
+        cfg: the composed config.
+        spec: how to build its agent.
+        make_sim: builds the simulator from keyword arguments.
+    """
+
+    cfg: DictConfig
+    spec: AgentSpec
+    make_sim: Callable[..., Any]
+    _sims: tuple[Any, Any] | None = field(default=None, init=False, repr=False)
+
+    @property
+    def privileged(self) -> bool:
+        return self.spec.needs_privileged(self.cfg.agent)
+
+    @property
+    def agent_config(self) -> dict[str, Any]:
+        """The agent's config as every record stores it."""
+        return OmegaConf.to_container(self.cfg.agent, resolve=True)
+
+    @property
+    def env_config(self) -> dict[str, Any]:
+        """The env's config as every record stores it."""
+        return OmegaConf.to_container(self.cfg.env, resolve=True)
+
+    def _simulator(self) -> tuple[Any, Any]:
+        """This process's simulator and what the agent's builder gets of it (built once)."""
+        if self._sims is None:
+            import torch  # here: a driver of worker processes runs no episode and needs none
+
+            # Agents run many small tensor ops: several threads per op only thrash on a few cores.
+            torch.set_num_threads(int(self.cfg.get("threads", 1)))
+            env = self.cfg.env
+            sim = self.make_sim(
+                width=int(env.width),
+                height=int(env.height),
+                fov_deg=float(env.fov_deg),
+                max_steps=(int(env.max_steps_walkthrough), int(env.max_steps_unshuffle)),
+                privileged=self.privileged,
+            )
+            # Nothing to leak: an unprivileged agent plays a simulator without ground truth, and
+            # its builder sees neither that simulator (only its public face) nor the task.
+            self._sims = (sim, sim if self.privileged else PublicSim.of(sim))
+        return self._sims
+
+    def __call__(self, key: Any) -> dict[str, Any]:
+        """Run ``key``'s episode (filmed with ``video=true``, drawn with ``figures=true``).
+
+        Returns:
+            The episode's record, not yet stored.
+        """
+        sim, agent_sim = self._simulator()
+        task = key.make()
+        agent = self.spec.build(agent_sim, task if self.privileged else None, key, self.cfg.agent)
+        out, name = Path(self.cfg.output_dir), key.id.replace("/", "_")
+        played = agent
+        if self.cfg.get("video"):
+            from mass_rl.evaluation.video import VideoAgent, ground_truth_window
+
+            window = ground_truth_window(task)
+            played = VideoAgent(agent, out / "videos" / f"{name}.mp4", window=window)
+        env = self.cfg.env
+        # A safety net against a simulator that never ends an episode.
+        step_limit = 2 * (int(env.max_steps_walkthrough) + int(env.max_steps_unshuffle)) + 16
+        # Ground-truth scores: the evaluation's, never the agent's.
+        result = run_episode(sim, played, task, step_limit=step_limit, score=self.spec.score)
+        if played is not agent:
+            played.close()
+        record = episode_record(
+            key, result, agent_config=self.agent_config, extra_fields={"env": self.env_config}
+        )
+        if self.cfg.get("figures") and hasattr(agent, "maps"):
+            from mass_rl.evaluation.show_agent import save_ground_truth_figure
+
+            # The task's ground truth is the evaluation's to draw, never the agent's to hold.
+            figure = out / "figures" / f"{name}.png"
+            save_ground_truth_figure(agent, figure, task=task, record=to_jsonable(record))
+        return record
+
+    def close(self) -> None:
+        """Close this process's simulator, if it built one."""
+        close = getattr(self._sims[0], "close", None) if self._sims else None
+        if callable(close):
+            close()
 
 
 def run(
@@ -409,12 +551,21 @@ def run(
 ) -> dict[str, Any]:
     """Run (or resume) an evaluation described by ``cfg``.
 
+    The episodes run in this process with ``launcher.workers=1``, else in
+    worker processes (:func:`mass_rl.evaluation.launcher.process_map`) that
+    each build one simulator and send back records; this process alone
+    stores them, one by one as they come, and rewrites the summary after
+    each. The records are the same whatever the number of workers (but for
+    ``wall_s``).
+
     Args:
         cfg: the composed config.
         split_tasks: keyword-only; ``split -> task keys`` (default
             ``envs.split_tasks``).
         make_sim: keyword-only; builds the simulator from keyword arguments
-            (default ``envs.RearrangeSim``).
+            (default ``envs.RearrangeSim``). With more than one worker it and
+            the agent specs travel to the workers by pickle: module-level
+            functions and classes only.
         agents: keyword-only; the agent registry (default :data:`AGENTS`).
         progress: keyword-only; show a progress bar.
 
@@ -424,6 +575,7 @@ def run(
     Raises:
         ConfigError: for an invalid config, or an ``output_dir`` holding
             episodes of another configuration.
+        RuntimeError: if an episode killed three worker processes.
     """
     agents = AGENTS if agents is None else agents
     _validate_split(cfg)
@@ -439,9 +591,7 @@ def run(
     keys = all_keys[: cfg.episodes]
     label = keys[0].split  # the split, or the custom set's name: what records say
     key_ids = [key.id for key in keys]
-    spec = agents[cfg.agent.name]
-    agent_config = OmegaConf.to_container(cfg.agent, resolve=True)
-    env_config = OmegaConf.to_container(cfg.env, resolve=True)
+    runner = _EpisodeRunner(cfg, agents[cfg.agent.name], make_sim)
 
     out = Path(cfg.output_dir)
     try:
@@ -451,7 +601,9 @@ def run(
             f"{error}; repair or delete that line (its episode is then run again), or use "
             "another output_dir"
         ) from None
-    _check_resumable(store, split=label, agent_config=agent_config, env_config=env_config)
+    _check_resumable(
+        store, split=label, agent_config=runner.agent_config, env_config=runner.env_config
+    )
     resumed = len(set(key_ids) & store.done_ids())
     beyond = len(store) - resumed
     _log.info(
@@ -481,73 +633,23 @@ def run(
 
     write_summary()  # consistent with episodes.jsonl even before the first episode ends
 
-    # Agents run many small tensor ops: several threads per op only thrash on a few cores.
-    torch.set_num_threads(int(cfg.get("threads", 1)))
-    env = cfg.env
-    wt, un = int(env.max_steps_walkthrough), int(env.max_steps_unshuffle)
-    privileged = spec.needs_privileged(cfg.agent)
-    sim = make_sim(
-        width=int(env.width),
-        height=int(env.height),
-        fov_deg=float(env.fov_deg),
-        max_steps=(wt, un),
-        privileged=privileged,
-    )
-    # Nothing to leak: an unprivileged agent plays a simulator without ground truth, and
-    # its builder sees neither that simulator (only its public face) nor the task.
-    agent_sim = sim if privileged else PublicSim.of(sim)
-
-    built: dict[str, Any] = {}
-
-    def agent_factory(_sim: Any, task: Any, *, key: Any) -> Any:
-        built["agent"] = spec.build(agent_sim, task if privileged else None, key, cfg.agent)
-        return built["agent"]
-
-    def on_record(record: dict) -> None:
-        write_summary()
-        if "video" in built:
-            built.pop("video").close()
-        if cfg.get("figures") and hasattr(built.get("agent"), "maps"):
-            from mass_rl.evaluation.show_agent import save_ground_truth_figure
-
-            name = record["id"].replace("/", "_")
-            figure = out / "figures" / f"{name}.png"
-            save_ground_truth_figure(built["agent"], figure, task=built["task"], record=record)
-
-    def drawn_agent_factory(sim: Any, task: Any, *, key: Any) -> Any:
-        """``agent_factory``, keeping the task for the figure, filming the agent (``video=true``).
-
-        The task's ground truth is the evaluation's to draw, never the agent's to hold.
-        """
-        agent = agent_factory(sim, task, key=key)
-        built["task"] = task
-        if not cfg.get("video"):
-            return agent
-        from mass_rl.evaluation.video import VideoAgent, ground_truth_window
-
-        name = key.id.replace("/", "_")
-        window = ground_truth_window(task)
-        built["video"] = VideoAgent(agent, out / "videos" / f"{name}.mp4", window=window)
-        return built["video"]
-
+    workers = _workers(cfg, len(keys) - resumed)
+    if workers > 1:
+        _log.info("running on %d worker processes (launcher=local)", workers)
+        run_keys = functools.partial(process_map, runner, workers=workers)
+    else:
+        run_keys = functools.partial(map, runner)
     try:
-        evaluate(
-            sim=sim,
-            agent_factory=drawn_agent_factory,
+        record_episodes(
+            run_keys,
             task_keys=keys,
             store=store,
-            agent_config=agent_config,
             progress=progress,
-            extra_fields={"env": env_config},
-            on_record=on_record,
-            # A safety net against a simulator that never ends an episode.
-            step_limit=2 * (wt + un) + 16,
-            score=spec.score,  # ground-truth scores: the evaluation's, never the agent's
+            desc=f"evaluate {cfg.agent.name}",
+            on_record=write_summary,
         )
     finally:
-        close = getattr(sim, "close", None)
-        if callable(close):
-            close()
+        runner.close()
 
     summary = current_summary()
     write_json_atomic(summary_path, summary)

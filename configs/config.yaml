@@ -7,6 +7,8 @@ defaults:
   # (random | frontier | learned | oracle).
   - perception: gt
   - search: frontier
+  # Where episodes run: local (worker processes here; launcher.workers=N|auto).
+  - launcher: local
   - _self_
 
 # Which benchmark split to run: train | val | test.
@@ -47,6 +49,7 @@ hydra:
         perception=gt | learned                        agent=mass's segmenter
         search=random | frontier | learned | oracle    agent=mass's semantic search
         env=default | easy                             image size, phases, task subset
+        launcher=local                                 where episodes run (worker processes here)
 
       Options:
         split=train|val|test   the split (default val)
@@ -57,7 +60,8 @@ hydra:
         figures=true           agent=mass: a picture per episode (maps, findings, truth, metrics)
         video=true             an MP4 per episode in output_dir/videos/ (views; agent=mass: its map)
         agent.checkpoint=FILE  agent=ppo / sb3_ppo: the trained policy
-        seed=N, threads=N      the seed; torch threads per op
+        launcher.workers=N     worker processes (default auto: one per core; 1: in this process)
+        seed=N, threads=N      the seed; torch threads per op (in each worker)
 
       See README.md ("Evaluate an agent").
   job:

@@ -171,9 +171,13 @@ def fake_random_agent(monkeypatch):
     _Sim.instances.clear()
 
 
+# The fakes (and the monkeypatched ``envs.agents``) exist in this process only: no workers.
+IN_PROCESS = "launcher.workers=1"
+
+
 def _run(cfg, n_keys=4):
     return run(
-        cfg,
+        OmegaConf.merge(cfg, OmegaConf.from_dotlist([IN_PROCESS])),
         split_tasks=lambda split: [_Key(i) for i in range(n_keys)],
         make_sim=_Sim,
         progress=False,
@@ -358,7 +362,7 @@ def test_a_custom_task_set_runs_whole_labelled_by_its_name_and_resumes(
 
     monkeypatch.setattr(TaskKey, "make", lambda key: {"episode_index": key.episode_index})
     out = tmp_path / "eval"
-    cfg = _compose(["agent=random", *CUSTOM, f"output_dir={out}"])  # episodes=100 by default
+    cfg = _compose(["agent=random", *CUSTOM, IN_PROCESS, f"output_dir={out}"])  # episodes=100
     assert run(cfg, make_sim=_Sim, progress=False)["episodes"] == 4
     records = [json.loads(line) for line in (out / "episodes.jsonl").read_text().splitlines()]
     assert [r["id"] for r in records] == [

@@ -10,18 +10,29 @@ Examples:
 
 from __future__ import annotations
 
+from mass_rl.evaluation.launcher import process_map
 from mass_rl.evaluation.records import EpisodeStore, to_jsonable, write_json_atomic
-from mass_rl.evaluation.runner import RECORD_KEYS, evaluate, metric_names, run_episode
+from mass_rl.evaluation.runner import (
+    RECORD_KEYS,
+    episode_record,
+    evaluate,
+    metric_names,
+    record_episodes,
+    run_episode,
+)
 from mass_rl.evaluation.stats import mean_ci68, summarize
 from mass_rl.evaluation.table import format_table
 
 __all__ = [
     "RECORD_KEYS",
     "EpisodeStore",
+    "episode_record",
     "evaluate",
     "format_table",
     "mean_ci68",
     "metric_names",
+    "process_map",
+    "record_episodes",
     "run_episode",
     "summarize",
     "to_jsonable",

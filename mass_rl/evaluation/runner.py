@@ -22,14 +22,22 @@ from __future__ import annotations
 
 import inspect
 import time
-from collections.abc import Callable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from typing import Any
 
 from tqdm.auto import tqdm
 
 from mass_rl.evaluation.records import EpisodeStore
 
-__all__ = ["RECORD_KEYS", "Scorer", "evaluate", "metric_names", "run_episode"]
+__all__ = [
+    "RECORD_KEYS",
+    "Scorer",
+    "episode_record",
+    "evaluate",
+    "metric_names",
+    "record_episodes",
+    "run_episode",
+]
 
 #: ``score(agent, task) -> fields``: what the evaluation adds to a record from ground truth.
 Scorer = Callable[[Any, Any], Mapping[str, Any]]
@@ -146,6 +154,149 @@ def _takes_key(factory: Callable[..., Any]) -> bool:
     )
 
 
+def episode_record(
+    key: Any,
+    result: Mapping[str, Any],
+    *,
+    agent_config: Mapping[str, Any],
+    extra_fields: Mapping[str, Any] | None = None,
+) -> dict:
+    """One episode's record: its task key's fields, the agent config, ``extra_fields``, its result.
+
+    Args:
+        key: the episode's task key.
+        result: what :func:`run_episode` returned for it.
+        agent_config: keyword-only; the agent's config, stored in the record.
+        extra_fields: keyword-only; more fields of the record (e.g. ``{"env": ...}``).
+
+    Returns:
+        ``id``, ``split``, ``scene`` (``"<room_type>/<scene_index>"``),
+        ``room_type``, ``scene_index``, ``scene_seed``, ``episode``, ``agent``,
+        the extra fields, then ``result``'s.
+
+    Raises:
+        ValueError: if an extra field clashes with a record field or a metric.
+
+    Examples:
+        >>> from types import SimpleNamespace
+        >>> key = SimpleNamespace(id="val/kitchen/0/3", split="val", room_type="kitchen",
+        ...                       scene_index=0, scene_seed=20, episode_index=3)
+        >>> record = episode_record(key, {"success": 1.0}, agent_config={"name": "expert"})
+        >>> record["scene"], record["episode"], record["success"]
+        ('kitchen/0', 3, 1.0)
+    """
+    extra = dict(extra_fields or {})
+    clash = sorted(set(extra) & {*_RUNNER_KEYS, *_STEP_KEYS})
+    if clash:
+        raise ValueError(f"extra_fields {clash} clash with record fields")
+    clash = sorted(set(result) & set(extra))
+    if clash:
+        raise ValueError(f"episode metrics {clash} clash with extra_fields")
+    return {
+        "id": key.id,
+        "split": key.split,
+        "scene": f"{key.room_type}/{key.scene_index}",
+        "room_type": key.room_type,
+        "scene_index": int(key.scene_index),
+        "scene_seed": int(key.scene_seed),
+        "episode": int(key.episode_index),
+        "agent": dict(agent_config),
+        **extra,
+        **result,
+    }
+
+
+def record_episodes(
+    run: Callable[[list[Any]], Iterable[Mapping[str, Any]]],
+    *,
+    task_keys: Sequence[Any],
+    store: EpisodeStore,
+    progress: bool = True,
+    desc: str = "evaluate",
+    on_record: Callable[[dict], None] | None = None,
+) -> list[dict]:
+    """Store the record of every task not yet in ``store``, each as ``run`` makes it.
+
+    The store's one writer: ``run`` makes the records, here or in worker
+    processes (:func:`mass_rl.evaluation.launcher.process_map`), and each is
+    appended (one line, ``fsync``-ed) as it arrives, so a crash of this
+    process loses only the episodes still running, and a rerun skips the
+    stored ones: none is lost or counted twice.
+
+    Args:
+        run: ``run(todo) -> records``: one record for each of the task keys
+            ``todo`` (the ones not yet stored, in ``task_keys`` order), each
+            with its key's ``id``, in any order.
+        task_keys: keyword-only; the episodes; ids must be unique.
+        store: keyword-only; where records are read from and appended to.
+        progress: keyword-only; show a tqdm progress bar over the episodes.
+        desc: keyword-only; the progress bar's label.
+        on_record: keyword-only; called with each new record right after it
+            is stored.
+
+    Returns:
+        The records of all ``task_keys`` (resumed and new), in ``task_keys``
+        order.
+
+    Raises:
+        ValueError: if two task keys share an id.
+        RuntimeError: if ``run`` makes a record of an episode that is not left
+            to run (or makes it twice), or none for one that is.
+
+    Examples:
+        >>> import tempfile
+        >>> from pathlib import Path
+        >>> from types import SimpleNamespace
+        >>> keys = [SimpleNamespace(id=f"val/kitchen/0/{i}") for i in range(3)]
+        >>> store = EpisodeStore(Path(tempfile.mkdtemp()) / "episodes.jsonl")
+        >>> _ = store.append({"id": "val/kitchen/0/1", "success": 1.0})
+        >>> records = record_episodes(
+        ...     lambda todo: ({"id": key.id, "success": 0.0} for key in reversed(todo)),
+        ...     task_keys=keys, store=store, progress=False,
+        ... )
+        >>> [(r["id"], r["success"]) for r in records]
+        [('val/kitchen/0/0', 0.0), ('val/kitchen/0/1', 1.0), ('val/kitchen/0/2', 0.0)]
+    """
+    ids = [key.id for key in task_keys]
+    if len(set(ids)) != len(ids):
+        dup = sorted({i for i in ids if ids.count(i) > 1})
+        raise ValueError(f"task keys with duplicate ids: {dup}")
+    done = store.done_ids()
+    todo = [key for key in task_keys if key.id not in done]
+    left = {key.id for key in todo}
+    bar = tqdm(
+        total=len(task_keys),
+        initial=len(task_keys) - len(todo),
+        disable=not progress,
+        desc=desc,
+        unit="ep",
+        dynamic_ncols=True,
+    )
+    records = run(todo)
+    try:
+        for record in records:
+            if record.get("id") not in left:
+                raise RuntimeError(
+                    f"a record of episode {record.get('id')!r}, which is not left to run "
+                    "(or came twice)"
+                )
+            left.remove(record["id"])
+            stored = store.append(record)
+            bar.update(1)
+            bar.set_postfix_str(stored["id"])
+            if on_record is not None:
+                on_record(stored)
+    finally:
+        bar.close()
+        close = getattr(records, "close", None)
+        if callable(close):  # a generator (the workers') stops its processes now, not at GC
+            close()
+    if left:
+        raise RuntimeError(f"no record came for the episodes {sorted(left)}")
+    by_id = {r["id"]: r for r in store.records()}
+    return [by_id[i] for i in ids]
+
+
 def evaluate(
     *,
     sim: Any,
@@ -159,14 +310,14 @@ def evaluate(
     step_limit: int | None = None,
     score: Scorer | None = None,
 ) -> list[dict]:
-    """Run every task not yet in ``store``, appending one record per episode.
+    """Run every task not yet in ``store``, in this process, appending one record per episode.
 
     Episodes whose id is already in the store are skipped, so calling this
     again after a crash (or with more task keys) resumes where it stopped; no
-    episode is lost or duplicated. Each record holds ``id``, ``split``,
-    ``scene`` (``"<room_type>/<scene_index>"``), ``room_type``,
-    ``scene_index``, ``scene_seed``, ``episode``, ``agent`` (the agent config),
-    every metric the simulator reports, ``steps_walkthrough``,
+    episode is lost or duplicated. Each record is :func:`episode_record`'s:
+    ``id``, ``split``, ``scene`` (``"<room_type>/<scene_index>"``),
+    ``room_type``, ``scene_index``, ``scene_seed``, ``episode``, ``agent`` (the
+    agent config), every metric the simulator reports, ``steps_walkthrough``,
     ``steps_unshuffle`` and ``wall_s``.
 
     Args:
@@ -203,56 +354,24 @@ def evaluate(
         ...     agent_config={"name": "expert"},
         ... )
     """
-    ids = [key.id for key in task_keys]
-    if len(set(ids)) != len(ids):
-        dup = sorted({i for i in ids if ids.count(i) > 1})
-        raise ValueError(f"task keys with duplicate ids: {dup}")
-    extra = dict(extra_fields or {})
-    clash = sorted(set(extra) & {*_RUNNER_KEYS, *_STEP_KEYS})
-    if clash:
-        raise ValueError(f"extra_fields {clash} clash with record fields")
     agent_config = dict(agent_config)
     pass_key = _takes_key(agent_factory)
 
-    done = store.done_ids()
-    todo = [key for key in task_keys if key.id not in done]
-    by_id = {r["id"]: r for r in store.records()}
-    bar = tqdm(
-        total=len(task_keys),
-        initial=len(task_keys) - len(todo),
-        disable=not progress,
-        desc=f"evaluate {agent_config.get('name', 'agent')}",
-        unit="ep",
-        dynamic_ncols=True,
-    )
-    try:
+    def run(todo: list[Any]) -> Iterator[dict]:
         for key in todo:
-            bar.set_postfix_str(key.id)
             task = key.make()
             agent = agent_factory(sim, task, key=key) if pass_key else agent_factory(sim, task)
             result = run_episode(sim, agent, task, step_limit=step_limit, score=score)
-            clash = sorted(set(result) & set(extra))
-            if clash:
-                raise ValueError(f"episode metrics {clash} clash with extra_fields")
-            record = {
-                "id": key.id,
-                "split": key.split,
-                "scene": f"{key.room_type}/{key.scene_index}",
-                "room_type": key.room_type,
-                "scene_index": int(key.scene_index),
-                "scene_seed": int(key.scene_seed),
-                "episode": int(key.episode_index),
-                "agent": agent_config,
-                **extra,
-                **result,
-            }
-            by_id[key.id] = stored = store.append(record)
-            bar.update(1)
-            if on_record is not None:
-                on_record(stored)
-    finally:
-        bar.close()
-    return [by_id[i] for i in ids]
+            yield episode_record(key, result, agent_config=agent_config, extra_fields=extra_fields)
+
+    return record_episodes(
+        run,
+        task_keys=task_keys,
+        store=store,
+        progress=progress,
+        desc=f"evaluate {agent_config.get('name', 'agent')}",
+        on_record=on_record,
+    )
 
 
 def metric_names(records: Iterable[Mapping[str, Any]], *, exclude: Iterable[str] = ()) -> list[str]:

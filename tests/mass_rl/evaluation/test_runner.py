@@ -19,6 +19,7 @@ from mass_rl.evaluation import (
     evaluate,
     format_table,
     metric_names,
+    record_episodes,
     run_episode,
     summarize,
 )
@@ -343,6 +344,24 @@ def test_evaluate_rejects_duplicate_keys_and_bad_extra(tmp_path):
     with pytest.raises(ValueError, match="clash"):
         _evaluate(EpisodeStore(tmp_path / "e.jsonl"), keys, extra_fields={"scene": "x"})
     assert not (tmp_path / "e.jsonl").exists()
+
+
+def test_record_episodes_stores_each_episode_once_as_it_comes(tmp_path):
+    keys = fake_keys(3)
+    store = EpisodeStore(tmp_path / "e.jsonl")
+
+    def record(todo_keys):
+        return lambda todo: [{"id": key.id} for key in todo_keys(todo)]
+
+    twice = record(lambda todo: [todo[0], todo[0]])
+    with pytest.raises(RuntimeError, match="not left to run"):
+        record_episodes(twice, task_keys=keys, store=store, progress=False)
+    assert [r["id"] for r in store.records()] == [keys[0].id]  # stored once, as it came
+    with pytest.raises(RuntimeError, match="no record came for the episodes"):
+        record_episodes(record(lambda todo: []), task_keys=keys, store=store, progress=False)
+    records = record_episodes(record(reversed), task_keys=keys, store=store, progress=False)
+    assert [r["id"] for r in records] == [k.id for k in keys]  # task_keys order
+    assert [r["id"] for r in store.records()] == [keys[0].id, keys[2].id, keys[1].id]
 
 
 def test_summary_of_evaluated_records(tmp_path):

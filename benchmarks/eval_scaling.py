@@ -1,0 +1,97 @@
+"""Episodes a minute of ``evaluate.py launcher=local`` with one worker and with two, in one run.
+
+Prints JSON lines ``{"bench": "eval_scaling", "name", "value", "unit", ...}``:
+
+- ``local_episodes_per_min_1``: ``launcher.workers=1`` (the episodes run in
+  the evaluating process itself);
+- ``local_episodes_per_min_2``: ``launcher.workers=2`` (two worker processes;
+  starting them, a fresh interpreter and a simulator each, is part of the time);
+- ``local_efficiency_2``: ``rate_2 / (2 * rate_1)`` (goal >= 0.85).
+
+Both sides run ``evaluate.run`` on the same first val episodes with
+``agent=expert`` (privileged, deterministic: the simulator's rendering and the
+expert's planning), one torch thread a process, each run into a fresh
+``output_dir``, after one untimed episode in this process (imports, the first
+scene). Each figure is the median over rounds, the sides interleaved.
+
+Usage::
+
+    python benchmarks/eval_scaling.py --quick                       # 4 episodes a side, 1 round
+    python benchmarks/eval_scaling.py --width 96 --height 96        # 20 episodes a side, 3 rounds
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import os
+import statistics
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from _cli import recorder, run_main  # benchmarks/ is the script's folder
+
+# evaluate.py is a script at the repository root, not a package module; the workers it
+# spawns inherit this path.
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+import evaluate  # noqa: E402
+from envs.cli import compose_config  # noqa: E402
+
+BENCH = "eval_scaling"
+AGENT = "expert"
+
+
+def _minutes(overrides: list[str], workers: int) -> float:
+    """Minutes ``evaluate.run`` takes on ``overrides`` with ``workers``, into a fresh directory."""
+    with tempfile.TemporaryDirectory() as out:
+        cfg = compose_config(
+            "config", [*overrides, f"launcher.workers={workers}", f"output_dir={out}"]
+        )
+        start = time.perf_counter()
+        with contextlib.redirect_stdout(io.StringIO()):  # its table: only JSON lines go out
+            evaluate.run(cfg, progress=False)
+        return (time.perf_counter() - start) / 60
+
+
+def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
+    """Time both sides and return the JSON records (see the module docstring)."""
+    episodes, rounds = (4, 1) if quick else (20, 3)
+    common = [f"agent={AGENT}", "split=val", f"seed={seed}", "threads=1",
+              f"env.width={width}", f"env.height={height}"]  # fmt: skip
+    _minutes([*common, "episodes=1"], 1)  # untimed: imports and the first scene
+    rates: dict[int, list[float]] = {1: [], 2: []}
+    for _ in range(rounds):
+        for workers in (1, 2):
+            rates[workers].append(episodes / _minutes([*common, f"episodes={episodes}"], workers))
+    rate = {workers: statistics.median(values) for workers, values in rates.items()}
+    record = recorder(
+        BENCH,
+        {
+            "agent": AGENT,
+            "resolution": f"{width}x{height}",
+            "episodes": episodes,
+            "rounds": rounds,
+            "threads": 1,
+            "cpus": os.cpu_count(),
+            "quick": quick,
+            "seed": seed,
+        },
+        digits=3,
+    )
+    return [
+        record("local_episodes_per_min_1", rate[1], "episodes/min", per_round=rates[1]),
+        record("local_episodes_per_min_2", rate[2], "episodes/min", per_round=rates[2]),
+        record("local_efficiency_2", rate[2] / (2 * rate[1]), "ratio"),
+    ]
+
+
+if __name__ == "__main__":
+    run_main(
+        run,
+        description=__doc__.splitlines()[0],
+        quick_help="4 val episodes a side, one round (else 20, three rounds)",
+        seed_help="the evaluation's seed",
+    )
