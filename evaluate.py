@@ -72,7 +72,9 @@ __all__ = [
     "ConfigError",
     "PublicSim",
     "episode_seed",
+    "experiment_overrides",
     "run",
+    "task_keys",
     "validate_config",
 ]
 
@@ -306,8 +308,19 @@ def _validate_split(cfg: DictConfig) -> None:
         )
 
 
-def _task_keys(cfg: DictConfig, split_tasks: Callable[[str], Sequence[Any]]) -> list[Any]:
-    """The config's tasks: a canonical split or ``split=custom``'s set, then ``env``'s subset."""
+def task_keys(cfg: DictConfig, split_tasks: Callable[[str], Sequence[Any]]) -> list[Any]:
+    """The config's tasks: a canonical split or ``split=custom``'s set, then ``env``'s subset.
+
+    Args:
+        cfg: the composed config.
+        split_tasks: ``split -> task keys`` (``envs.split_tasks``).
+
+    Returns:
+        The task keys, in evaluation order (the first N are an N-episode run).
+
+    Raises:
+        ConfigError: for a bad ``split=custom`` task set or ``env`` subset.
+    """
     from envs.tasks.splits import filter_tasks
 
     keys = _custom_task_keys(cfg) if cfg.split == CUSTOM_SPLIT else list(split_tasks(cfg.split))
@@ -584,7 +597,7 @@ def run(
 
         split_tasks = split_tasks or envs.split_tasks
         make_sim = make_sim or envs.RearrangeSim
-    all_keys = _task_keys(cfg, split_tasks)
+    all_keys = task_keys(cfg, split_tasks)
     if cfg.split == CUSTOM_SPLIT:  # a set of your own runs whole unless episodes= asks fewer
         cfg = OmegaConf.merge(cfg, {"episodes": min(int(cfg.episodes), len(all_keys))})
     validate_config(cfg, len(all_keys), agents=agents)
@@ -661,10 +674,38 @@ def run(
     return summary
 
 
+EXPERIMENT_OPTIONS = ("experiment", "scale")  # evaluate.py's keys that only experiments read
+
+
+def experiment_overrides(overrides: Sequence[str]) -> list[str]:
+    """The command line's overrides an experiment applies to every row: all but its own.
+
+    Examples:
+        >>> experiment_overrides(["experiment=budget", "scale=small", "launcher.workers=2"])
+        ['launcher.workers=2']
+    """
+    return [o for o in overrides if o.split("=", 1)[0].lstrip("+~") not in EXPERIMENT_OPTIONS]
+
+
+def _run_or_experiment(cfg: DictConfig) -> None:
+    """One configuration, or with ``experiment=NAME`` one of the paper's experiments."""
+    if cfg.get("experiment") is None:
+        run(cfg)
+        return
+    from hydra.core.hydra_config import HydraConfig
+
+    from mass_rl.experiments import run_experiment
+
+    hydra_cfg = HydraConfig.get()  # the group's choice is the experiment's name
+    overrides = experiment_overrides(hydra_cfg.overrides.task)
+    name = hydra_cfg.runtime.choices["experiment"]
+    run_experiment(name, scale=str(cfg.scale), overrides=overrides)
+
+
 @hydra.main(version_base="1.3", config_path="configs", config_name="config")
 def main(cfg: DictConfig) -> None:
     """Hydra entry point; see the module docstring."""
-    exit_on_config_error(run, cfg)
+    exit_on_config_error(_run_or_experiment, cfg)
 
 
 if __name__ == "__main__":

@@ -9,6 +9,9 @@ defaults:
   - search: frontier
   # Where episodes run: local (worker processes here; launcher.workers=N|auto).
   - launcher: local
+  # experiment=NAME: one of the paper's experiments (configs/experiment/NAME.yaml) instead
+  # of one configuration; every other override on the command line applies to all its rows.
+  - experiment: null
   - _self_
 
 # Which benchmark split to run: train | val | test.
@@ -29,6 +32,8 @@ figures: false
 # Film each episode into output_dir/videos/<episode>.mp4: RGB and depth, and for agent=mass
 # the map as it grows (a frame per step; about doubles an episode's time).
 video: false
+# experiment=NAME's episodes per split: small 20, medium 100, full all (docs/experiments.md).
+scale: small
 # torch threads per op (1: agents run many small ops, more threads only thrash).
 threads: 1
 # Global seed; agents with randomness derive their per-episode seeds from it.
@@ -63,7 +68,12 @@ hydra:
         launcher.workers=N     worker processes (default auto: one per core; 1: in this process)
         seed=N, threads=N      the seed; torch threads per op (in each worker)
 
-      See README.md ("Evaluate an agent").
+      The paper's experiments (results/NAME/, docs/RESULTS.md; cached under outputs/cache/):
+        experiment=NAME scale=small|medium|full [overrides of every row]
+          leaderboard (Table 1), ablation (Table 2), threshold (Figure 3),
+          budget (Figure 4), failures (Appendix G); scale: 20, 100 or all episodes per split
+
+      See README.md ("Evaluate an agent") and docs/experiments.md.
   job:
     chdir: false
   run:
