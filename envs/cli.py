@@ -17,6 +17,7 @@ from pathlib import Path
 
 import hydra
 from hydra import compose, initialize_config_dir
+from hydra.core.global_hydra import GlobalHydra
 from hydra.errors import HydraException
 from omegaconf import DictConfig
 from omegaconf.errors import OmegaConfBaseException
@@ -39,7 +40,11 @@ class ConfigError(ValueError):
 
 
 def compose_config(name: str, overrides: Sequence[str] = ()) -> DictConfig:
-    """``configs/<name>.yaml`` with ``overrides``, outside any Hydra run.
+    """``configs/<name>.yaml`` with ``overrides``, inside or outside a Hydra run.
+
+    Inside one (``evaluate.py experiment=NAME`` composes each row's config) Hydra is
+    already set up on the same ``configs/``, and may not be set up twice: the config
+    is composed with it. Outside, Hydra is set up on ``configs/`` for the call.
 
     Args:
         name: the config's name (the file's stem).
@@ -56,14 +61,20 @@ def compose_config(name: str, overrides: Sequence[str] = ()) -> DictConfig:
         >>> compose_config("show", ["scene=2"]).scene
         2
     """
+    if GlobalHydra.instance().is_initialized():
+        return _composed(name, overrides)
     with initialize_config_dir(version_base="1.3", config_dir=str(CONFIGS), job_name=name):
-        try:
-            return compose(name, overrides=list(overrides))
-        except (HydraException, OmegaConfBaseException) as error:
-            # Hydra's first line names the bad override; its advice to append ``+key``
-            # does not apply (the apps read only their own keys).
-            keys = ", ".join(compose(name))
-            raise ConfigError(f"{str(error).splitlines()[0]}; valid options: {keys}") from None
+        return _composed(name, overrides)
+
+
+def _composed(name: str, overrides: Sequence[str]) -> DictConfig:
+    try:
+        return compose(name, overrides=list(overrides))
+    except (HydraException, OmegaConfBaseException) as error:
+        # Hydra's first line names the bad override; its advice to append ``+key``
+        # does not apply (the apps read only their own keys).
+        keys = ", ".join(compose(name))
+        raise ConfigError(f"{str(error).splitlines()[0]}; valid options: {keys}") from None
 
 
 def run_app(

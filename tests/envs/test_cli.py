@@ -55,3 +55,15 @@ def test_help_says_what_the_module_does_and_lists_its_options(module, options, t
     for option in options:
         assert f"  {option}" in result.stdout
     assert list(tmp_path.iterdir()) == []
+
+
+def test_compose_config_inside_a_hydra_run():
+    """As ``evaluate.py experiment=NAME`` does: Hydra is already set up on configs/."""
+    from hydra import initialize_config_dir
+
+    from envs.cli import CONFIGS
+
+    with initialize_config_dir(version_base="1.3", config_dir=str(CONFIGS)):
+        assert compose_config("config", ["agent=random"]).agent.name == "random"
+        with pytest.raises(ConfigError, match="valid options"):
+            compose_config("config", ["nonexistent_key=1"])
