@@ -18,16 +18,18 @@ rows:
     overrides: [agent=mass, perception=learned, search=frontier]
   - label: random
     overrides: [agent=random]
+  # A PPO row runs once its training has finished: metrics.json is written last (a
+  # checkpoint exists from the first save on, half-trained).
   - label: PPO
     overrides: [agent=ppo, agent.checkpoint=outputs/comparison/x1/ppo/policy.pt, env.width=64, env.height=64]
-    requires: outputs/comparison/x1/ppo/policy.pt
+    requires: outputs/comparison/x1/ppo/metrics.json
   # The agent keeps the map as in training: its checkpoint says how.
   - label: PPO + map
     overrides: [agent=ppo, agent.checkpoint=outputs/comparison/x1/ppo_map/policy.pt, env.width=64, env.height=64]
-    requires: outputs/comparison/x1/ppo_map/policy.pt
+    requires: outputs/comparison/x1/ppo_map/metrics.json
   - label: PPO over search actions
     overrides: [agent=mass, perception=learned, search=learned, search.checkpoint=outputs/comparison/x1/ppo_search/search.pt]
-    requires: outputs/comparison/x1/ppo_search/search.pt
+    requires: outputs/comparison/x1/ppo_search/metrics.json
 # Table 1. Its test row of "Ours" (16.56 / 4.70) differs from the paper's Table 4 and
 # text (16.62 +- 0.89 / 4.63 +- 0.67); Table 1 is given.
 paper:
