@@ -35,7 +35,7 @@ from omegaconf import OmegaConf
 from envs import CLASSES
 from mass_rl.cpu import cpu_flags
 from mass_rl.perception import SegmentationNet
-from mass_rl.perception.training import resolve_precision, segmentation_step
+from mass_rl.perception.training import resolve_precision, segmentation_step, training_layout
 
 BENCH = "segmentation_precision"
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "algo" / "segmentation.yaml"
@@ -69,7 +69,10 @@ def run(*, quick: bool, seed: int, width: int, height: int) -> list[dict]:
         torch.rand(size, INPUT_CHANNELS, crop, crop),
         torch.randint(0, len(CLASSES), (size, crop, crop)),
     )
-    nets = {p: SegmentationNet.from_options(cfg).train() for p in PRECISIONS}
+    nets = {
+        p: SegmentationNet.from_options(cfg).train().to(memory_format=training_layout(p))
+        for p in PRECISIONS
+    }
     optimizers = {p: torch.optim.AdamW(nets[p].parameters(), lr=cfg["lr"]) for p in PRECISIONS}
     rounds, steps = (1, 3) if quick else (3, 5)
     dice = float(cfg["dice_weight"])

@@ -33,6 +33,7 @@ __all__ = [
     "evaluate_segmenter",
     "segmentation_step",
     "soft_dice_loss",
+    "training_layout",
     "train_segmentation",
 ]
 
@@ -324,6 +325,7 @@ def _train_steps(
     dice_weight = float(cfg.get("dice_weight", 0.0))
     precision = resolve_precision(cfg.get("precision", "float32"))
     _log.info("segmentation training in %s (precision=%s)", precision, cfg.get("precision"))
+    net.to(memory_format=training_layout(precision))
     bar = tqdm(
         total=steps, initial=done, desc="segmentation training", unit="step", disable=not progress
     )
@@ -358,6 +360,19 @@ def _train_steps(
     bar.close()
 
 
+def training_layout(precision: str) -> torch.memory_format:
+    """The memory layout of the network and its inputs in training at ``precision``.
+
+    bfloat16 convolutions are fast on CPUs with bfloat16 units (AMX, AVX512-BF16) only
+    in channels-last layout; the weights and the optimizer stay float32 (mixed precision).
+
+    Examples:
+        >>> training_layout("float32") == torch.contiguous_format
+        True
+    """
+    return torch.channels_last if _autocast_dtype(precision) else torch.contiguous_format
+
+
 def segmentation_step(
     net: SegmentationNet,
     optimizer: torch.optim.Optimizer,
@@ -371,7 +386,8 @@ def segmentation_step(
     """One optimizer step of the segmenter on a batch (the training loop's and the benchmark's).
 
     Args:
-        net: the network, in train mode.
+        net: the network, in train mode, in :func:`training_layout` (set once, before
+            the first step: ``net.to(memory_format=training_layout(precision))``).
         optimizer: its optimizer.
         inputs: ``(B, C_in, H, W)`` network inputs.
         label: ``(B, H, W)`` class labels.
@@ -383,13 +399,8 @@ def segmentation_step(
         The batch's loss.
     """
     autocast = _autocast_dtype(precision)
-    # bfloat16 convolutions are fast on CPUs with bfloat16 units (AMX, AVX512-BF16) only in
-    # channels-last layout; the weights and the optimizer stay float32 (mixed precision).
-    # (net.to is a no-op when the layout is already the one asked for.)
-    layout = torch.channels_last if autocast else torch.contiguous_format
-    net.to(memory_format=layout)
     with torch.autocast("cpu", dtype=autocast, enabled=autocast is not None):
-        logits = net(inputs.contiguous(memory_format=layout))
+        logits = net(inputs.contiguous(memory_format=training_layout(precision)))
     target, log_probs = net.targets(label), logits.float().log_softmax(1)
     loss = F.nll_loss(log_probs, target, weight=weights)  # the cross-entropy
     if dice_weight:
