@@ -124,7 +124,7 @@ class SemanticSearchEnv(EnvBase):
         if segmenter is None:
             env_options = _with_ground_truth(env_options)
             self.map_transform = ground_truth_map_transform(
-                cell_size=SEARCH_CELL_SIZE, map_options=map_options
+                cell_size=SEARCH_CELL_SIZE, map_options=map_options, write_observations=False
             )
             transforms = [self.map_transform]
         else:
@@ -132,6 +132,7 @@ class SemanticSearchEnv(EnvBase):
                 confidence_key="class_confidence",
                 cell_size=SEARCH_CELL_SIZE,
                 map_options=map_options,
+                write_observations=False,
             )
             transforms = [SegmentationTransform(segmenter), self.map_transform]
         self.low = TransformedEnv(RearrangeEnv(**env_options), Compose(*transforms))
@@ -252,7 +253,8 @@ class SemanticSearchEnv(EnvBase):
 
     def _observation(self, steps: int, *, budget_spent: bool = False) -> TensorDict:
         context = self._context()
-        top_down = self._low["map", "top_down"]
+        # Read once per high-level step: the transform brings the map up to date only now.
+        top_down = self.map_transform.top_down()
         observation = context_observation(context, budget=self.search.budget, top_down=top_down)
         reachable = torch.from_numpy(context.reachable.copy()).flatten()
         return TensorDict(

@@ -142,6 +142,11 @@ class SemanticMapTransform(Transform):
             :data:`PIXEL_CENTERS`: ``"integer"`` (default, the project's) or
             ``"half_integer"``.
         threads: keyword-only; torch intra-op threads of the per-step work (default 1).
+        write_observations: keyword-only; write the top-down maps into every step's
+            observation (default). ``False`` keeps and fuses the maps but adds no
+            observation: a caller reads a map with :meth:`top_down` when it needs one,
+            and its cells are brought up to date only then (the high-level search env
+            reads one map every tens of steps).
 
     Raises:
         ValueError: when the class inputs are missing or doubly given, for an
@@ -189,6 +194,7 @@ class SemanticMapTransform(Transform):
         top_down_classes: Sequence[str] | None = None,
         pixel_centers: str = "integer",
         threads: int = 1,
+        write_observations: bool = True,
     ):
         # The output options first: they need no map, and a typo should fail before any work.
         dtype, classes = _checked_dtype(top_down_dtype), _checked_classes(top_down_classes)
@@ -218,9 +224,10 @@ class SemanticMapTransform(Transform):
         }
         out = _as_tuple(out_key)
         names = ("top_down", *(PHASE_NAMES if both_phases else ()))
+        self.write_observations = bool(write_observations)
         super().__init__(
             in_keys=[key for key in self._inputs.values() if key is not None],
-            out_keys=[(*out, name) for name in names],
+            out_keys=[(*out, name) for name in names] if self.write_observations else [],
         )
         self.map_options = dict(map_options or {})
         self.cell_size = float(cell_size)
@@ -284,6 +291,26 @@ class SemanticMapTransform(Transform):
             raise IndexError(f"phase must be 0 (walkthrough) or 1 (unshuffle), got {phase}")
         return self._maps[env_index][phase]
 
+    def top_down(self, env_index: int = 0, phase: int | None = None) -> torch.Tensor:
+        """One env's top-down map now, as the observation would hold it.
+
+        Args:
+            env_index: the env (flat index into the batch).
+            phase: 0 or 1; ``None`` (default): the phase of the env's last frame
+                (the ``"top_down"`` output).
+
+        Returns:
+            A new ``(C_out, X, Y)`` tensor of ``top_down_dtype`` over
+            ``top_down_classes``.
+
+        Raises:
+            IndexError: before the first reset, or for an env or phase out of range.
+        """
+        self.voxel_map(env_index, 0 if phase is None else phase)  # checks both
+        if phase is None:
+            phase = self._phases[env_index]
+        return self._output([self._plan(env_index, phase)])[0]
+
     # -- outside a TransformedEnv ----------------------------------------------------------------
     def clear(self, env_index: int = 0) -> None:
         """Empty one env's maps (both phases): a new episode, for a caller that drives
@@ -340,7 +367,7 @@ class SemanticMapTransform(Transform):
         with intra_op_threads(self.threads):
             for index, frame in enumerate(frames):
                 self._fuse(index, frame)
-            return self._write(next_tensordict)
+            return self._write(next_tensordict) if self.write_observations else next_tensordict
 
     def _reset(
         self, tensordict: TensorDictBase | None, tensordict_reset: TensorDictBase
@@ -354,10 +381,12 @@ class SemanticMapTransform(Transform):
             for index in mask.nonzero().flatten().tolist():
                 self.clear(index)
                 self._fuse(index, frames[index])
-            return self._write(tensordict_reset)
+            return self._write(tensordict_reset) if self.write_observations else tensordict_reset
 
     def transform_observation_spec(self, observation_spec: Composite) -> Composite:
         self._check_inputs(observation_spec)
+        if not self.write_observations:
+            return observation_spec
         batch = observation_spec.shape
         high = UINT8_SCALE if self.top_down_dtype == torch.uint8 else 1.0
         spec = Bounded(0.0, high, (*batch, *self._out_shape), dtype=self.top_down_dtype)

@@ -14,7 +14,12 @@ from torchrl.envs.utils import check_env_specs
 
 from envs import ACTIONS, CLASS_INDEX, RearrangeEnv, TaskKey
 from mass_rl.mapping import VoxelGrid
-from mass_rl.transforms import PHASE_NAMES, SemanticMapTransform, ground_truth_map_transform
+from mass_rl.transforms import (
+    COMPACT_TOP_DOWN_CLASSES,
+    PHASE_NAMES,
+    SemanticMapTransform,
+    ground_truth_map_transform,
+)
 
 RES = 24
 KEYS = [TaskKey("val", "kitchen", 0, 20, e) for e in range(3)]
@@ -414,3 +419,35 @@ def test_fuse_before_clear_or_for_an_unknown_env_is_an_index_error():
     transform.clear()
     with pytest.raises(IndexError, match="outside the 1 maps held"):
         transform.clear(1)
+
+
+# -- write_observations=False: maps kept, read on demand (the high-level search env) ------------
+@pytest.mark.parametrize("compact", [False, True])
+def test_maps_read_on_demand_equal_the_written_observations(compact):
+    options = {"top_down_dtype": "uint8", "top_down_classes": COMPACT_TOP_DOWN_CLASSES}
+    options = options if compact else {}
+    written = make_mapped_env(both_phases=True, **options)
+    kept = make_mapped_env(write_observations=False, **options)
+    try:
+        for env in (written, kept):  # both: the same episodes follow
+            check_env_specs(env, seed=0)
+        assert ("map", "top_down") not in kept.observation_spec.keys(True)
+        td, td_kept = written.reset(), kept.reset()
+        assert "map" not in td_kept.keys()
+        # Read after several steps, so the cells of many frames are brought up to date at once.
+        for checkpoint in (["rotate_left"] * 3, ["move_ahead", "done", "rotate_left"]):
+            for action in checkpoint:
+                td = act(written, td, ACTIONS.index(action))
+                td_kept = act(kept, td_kept, ACTIONS.index(action))
+            assert td["map", "top_down"].max() > 0
+            assert torch.equal(kept.transform.top_down(), td["map", "top_down"])
+        assert torch.equal(kept.transform.top_down(phase=0), td["map", "walkthrough"])
+        assert kept.transform.top_down().dtype == td["map", "top_down"].dtype
+    finally:
+        written.close()
+        kept.close()
+
+
+def test_reading_a_map_before_any_frame_is_an_index_error():
+    with pytest.raises(IndexError, match="outside the 0 maps held"):
+        ground_truth_map_transform(write_observations=False).top_down()
