@@ -33,7 +33,7 @@ figures: false
 # Film each episode into output_dir/videos/<episode>.mp4: RGB and depth, and for agent=mass
 # the map as it grows (a frame per step; about doubles an episode's time).
 video: false
-# experiment=NAME's episodes per split: small 20, medium 100, full all (docs/experiments.md).
+# experiment=NAME's episodes per split: small 20, medium 200, full all (docs/experiments.md).
 scale: small
 # torch threads per op (1: agents run many small ops, more threads only thrash).
 threads: 1

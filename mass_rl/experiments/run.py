@@ -41,7 +41,7 @@ __all__ = [
 ]
 
 #: Episodes per split of each scale (``None``: the whole split).
-SCALES: dict[str, int | None] = {"small": 20, "medium": 100, "full": None}
+SCALES: dict[str, int | None] = {"small": 20, "medium": 200, "full": None}
 #: Defaults, relative to the working directory (the repository root).
 CACHE_DIR = Path("outputs/cache")
 RESULTS_DIR = Path("results")
@@ -174,7 +174,7 @@ def run_experiment(
 
     Args:
         experiment: its name (``config_dir/<name>.yaml``) or the experiment itself.
-        scale: keyword-only; ``small`` (20 episodes per split), ``medium`` (100)
+        scale: keyword-only; ``small`` (20 episodes per split), ``medium`` (200)
             or ``full`` (the whole split); never more than a split has.
         overrides: keyword-only; ``evaluate.py`` overrides of every row, after
             the row's own (they enter the cache key like any other).

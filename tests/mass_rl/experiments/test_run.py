@@ -45,14 +45,14 @@ def test_another_override_or_a_larger_scale(fake_evaluate, where):
     assert len({c.output_dir for c in fake_evaluate.configs} - dirs) == 4
     # A larger scale extends the same directories.
     medium = _run("ablation", fake_evaluate, where, splits=["val"], scale="medium")
-    assert medium.summaries["MaSS", "val"]["episodes"] == 100
+    assert medium.summaries["MaSS", "val"]["episodes"] == 200
     assert {c.output_dir for c in fake_evaluate.configs[-4:]} == dirs
-    assert all(fake_evaluate.ran[Path(d)] == 100 for d in dirs)
+    assert all(fake_evaluate.ran[Path(d)] == 200 for d in dirs)
     assert set(first.summaries) == {(label, "val") for label in first.experiment.labels}
 
 
 def test_a_scale_never_asks_more_than_the_split_has(fake_evaluate, where):
-    # env=easy keeps 25 val tasks: medium (100) and full both run those 25.
+    # env=easy keeps 25 val tasks: medium (200) and full both run those 25.
     for scale in ("medium", "full"):
         result = _run("ablation", fake_evaluate, where, splits=["val"], scale=scale,
                       overrides=["env=easy"])  # fmt: skip
