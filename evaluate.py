@@ -89,6 +89,9 @@ TUNE_SPLIT = "tune"  # split=tune: the train tasks set aside for tuning (envs.tu
 SPLIT_CHOICES = (*SPLITS, TUNE_SPLIT, CUSTOM_SPLIT)  # what split= may be
 #: ``launcher.name`` choices (``configs/launcher/<name>.yaml``): where episodes run.
 LAUNCHERS: tuple[str, ...] = ("local", "ray")
+#: ``+agent.matching=``: how agent=mass pairs instances across its maps (see ``_matching``).
+MATCHINGS: tuple[str, ...] = ("color", "features")
+DEFAULT_FEATURE_CHECKPOINT = "checkpoints/segmenter.pt"
 AUTO_WORKERS = "auto"  # launcher.workers=auto: one worker process per core
 
 
@@ -232,10 +235,12 @@ def _build_mass(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
         threshold=float(agent_cfg.instance_threshold),
         min_voxels=int(agent_cfg.perception.min_instance_voxels),
     )
+    memory, matcher = _matching(agent_cfg)
     return MassAgent(
         segmenter=segmenter,
         search=make_search_policy(name, **search),
-        detector=MapDisagreementDetector(extractor=extractor),
+        detector=MapDisagreementDetector(extractor=extractor, matcher=matcher),
+        feature_memory=memory,
         explore_steps=tuple(agent_cfg.explore_steps),
         max_attempts=int(agent_cfg.max_attempts),
         seed=episode_seed(agent_cfg.seed, key.id),
@@ -244,6 +249,31 @@ def _build_mass(sim: Any, task: Any, key: Any, agent_cfg: DictConfig) -> Any:
             "pixel_stride": int(agent_cfg.pixel_stride),
         },
     )
+
+
+@functools.cache
+def _feature_encoder(checkpoint: str) -> Any:
+    """One loaded feature encoder for all episodes."""
+    from mass_rl.rearrange import SegmenterFeatures
+
+    return SegmenterFeatures(checkpoint=checkpoint)
+
+
+def _matching(agent_cfg: DictConfig) -> tuple[Any, Any]:
+    """The feature memory and instance matcher of ``+agent.matching`` (default mean colour).
+
+    ``+agent.matching=features`` matches instances on the shipped segmenter's image
+    features (paper Appendix H; ``+agent.feature_checkpoint=`` another segmenter's).
+    The option is absent from configs/agent/mass.yaml so that the cache keys of every
+    colour-matching configuration stay as they were.
+    """
+    from mass_rl.rearrange import FeatureDistance, FeatureMemory, InstanceMatcher
+
+    if agent_cfg.get("matching", "color") == "color":
+        return None, None
+    checkpoint = str(agent_cfg.get("feature_checkpoint", DEFAULT_FEATURE_CHECKPOINT))
+    memory = FeatureMemory(encoder=_feature_encoder(checkpoint))
+    return memory, InstanceMatcher(cost=FeatureDistance(memory))
 
 
 def _score_mass(agent: Any, task: Any, sim: Any = None) -> dict[str, Any]:
@@ -410,6 +440,8 @@ def validate_config(
     name = cfg.agent.name
     if name not in agents:
         raise ConfigError(f"unknown agent {name!r}; valid agents: {', '.join(sorted(agents))}")
+    if name == "mass":
+        _validate_matching(cfg.agent)
     episodes = cfg.episodes
     if isinstance(episodes, bool) or not isinstance(episodes, int):
         raise ConfigError(f"episodes must be an integer, got {episodes!r}")
@@ -428,6 +460,18 @@ def validate_config(
             raise ConfigError(f"env.fov_deg must be in (0, 180), got {env.fov_deg}")
     if "launcher" in cfg:
         _validate_launcher(cfg.launcher)
+
+
+def _validate_matching(agent: DictConfig) -> None:
+    matching = agent.get("matching", "color")
+    if matching not in MATCHINGS:
+        raise ConfigError(f"agent.matching must be one of {', '.join(MATCHINGS)}, got {matching!r}")
+    checkpoint = Path(str(agent.get("feature_checkpoint", DEFAULT_FEATURE_CHECKPOINT)))
+    if matching == "features" and not checkpoint.is_file():
+        raise ConfigError(
+            f"agent.feature_checkpoint {str(checkpoint)!r} is not a file; give a segmentation "
+            "checkpoint (train.py algo=segmentation writes one)"
+        )
 
 
 def _validate_launcher(launcher: DictConfig) -> None:

@@ -40,7 +40,12 @@ from envs.sim.actions import action_index
 from mass_rl.mapping import SemanticVoxelMap
 from mass_rl.navigation import LatticePlanner, LatticePose, PathFollower, Traversability
 from mass_rl.perception import Segmenter
-from mass_rl.rearrange import Disagreement, MapDisagreementDetector, RearrangementPolicy
+from mass_rl.rearrange import (
+    Disagreement,
+    FeatureMemory,
+    MapDisagreementDetector,
+    RearrangementPolicy,
+)
 from mass_rl.search import SearchPolicy
 from mass_rl.transforms import SemanticMapTransform
 
@@ -92,6 +97,11 @@ class MassAgent:
             every frame before the agent sees it); the agent then fuses
             nothing itself and needs no segmenter. ``None``: the agent keeps
             its maps with its own transform, fed by ``segmenter``.
+        feature_memory: keyword-only; a :class:`~mass_rl.rearrange.FeatureMemory`
+            fed every observation, for a ``detector`` that matches instances on
+            image features (:class:`~mass_rl.rearrange.FeatureDistance` over the
+            same memory: the paper's feature matching); ``None`` (default): the
+            detector's own appearance cost, mean colour by default.
 
     Examples:
         >>> from envs import RearrangeSim, split_tasks
@@ -119,6 +129,7 @@ class MassAgent:
         seed: int = 0,
         map_options: Mapping[str, Any] | None = None,
         maps: MapSource | None = None,
+        feature_memory: FeatureMemory | None = None,
     ):
         if maps is None and not isinstance(segmenter, Segmenter):
             raise TypeError(
@@ -143,6 +154,7 @@ class MassAgent:
         self.max_goal_steps = max_goal_steps
         self.seed = int(seed)
         self.map_options = dict(map_options or {})
+        self.feature_memory = feature_memory
         self._map_keeper = None
         if maps is None:
             self._map_keeper = SemanticMapTransform(
@@ -160,6 +172,8 @@ class MassAgent:
         del obs
         if self._map_keeper is not None:
             self._map_keeper.clear()
+        if self.feature_memory is not None:
+            self.feature_memory.clear()
         self.traversability.reset()
         self.follower.reset()
         self.search.reset(seed=self.seed)
@@ -198,6 +212,8 @@ class MassAgent:
             self.follower.reset()
         if self._map_keeper is not None:
             self._update_map(obs)
+        if self.feature_memory is not None:
+            self.feature_memory.add(obs)
         self._update_traversability(phase)
         self._obs = obs
 

@@ -98,6 +98,32 @@ def test_validate_config_rejects(override, match):
     assert isinstance(info.value, ConfigError)
 
 
+@pytest.mark.parametrize(
+    "overrides, match",
+    [
+        (["+agent.matching=colour"], r"agent.matching must be one of color, features, got"),
+        (
+            ["+agent.matching=features", "+agent.feature_checkpoint=nowhere.pt"],
+            r"agent.feature_checkpoint 'nowhere.pt' is not a file",
+        ),
+    ],
+)
+def test_validate_config_rejects_a_bad_matching(overrides, match):
+    cfg = _compose(["agent=mass", "episodes=3", *overrides])
+    with pytest.raises(ConfigError, match=match):
+        validate_config(cfg, available=3)
+
+
+def test_feature_matching_builds_a_feature_memory_and_its_matcher():
+    from mass_rl.rearrange import FeatureDistance
+
+    cfg = _compose(["agent=mass", "perception=gt", "+agent.matching=features", "episodes=3"])
+    validate_config(cfg, available=3)
+    memory, matcher = evaluate._matching(cfg.agent)
+    assert isinstance(matcher.cost, FeatureDistance) and matcher.cost.memory is memory
+    assert evaluate._matching(_compose(["agent=mass"]).agent) == (None, None)
+
+
 def test_episode_seed_is_stable_and_distinct():
     # sha256-based, so it does not change between processes (unlike hash()).
     assert episode_seed(0, "val/kitchen/0/3") == episode_seed(0, "val/kitchen/0/3")

@@ -23,6 +23,7 @@ cost three times the network itself on a CPU; the guided choice costs about
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping, Sequence
 from typing import Any
 
@@ -497,12 +498,36 @@ class InferenceNet(nn.Module):
             return self.net(x)
         return self._fused_forward(x.contiguous(memory_format=torch.channels_last))
 
+    @torch.no_grad()
+    def encode(self, x: torch.Tensor, *, stages: int) -> list[torch.Tensor]:
+        """The encoder's activations: the stem's (1/2 resolution), then ``stages`` downsamplings'.
+
+        Args:
+            x: ``(B, 5, H, W)`` input (see :meth:`prepare`).
+            stages: keyword-only; downsampling blocks to run, 0 to 3 (3: the whole
+                encoder, as :meth:`forward` runs it).
+
+        Returns:
+            ``stages + 1`` tensors, at 1/2, 1/4, ... of the input's resolution.
+        """
+        if not 0 <= stages <= len(self.net.down):
+            raise ValueError(f"stages must be 0 to {len(self.net.down)}, got {stages!r}")
+        if self._plan is None or x.device.type != "cpu" or x.dtype != torch.float32:
+            blocks = [self.net.stem, *self.net.down[:stages]]
+        else:
+            plan = self._plan
+            blocks = [functools.partial(_run, steps) for steps in [plan["stem"], *plan["down"]]]
+            blocks = blocks[: stages + 1]
+            x = x.contiguous(memory_format=torch.channels_last)
+        skips = [blocks[0](x)]
+        for block in blocks[1:]:
+            skips.append(block(skips[-1]))
+        return skips
+
     def _fused_forward(self, x: torch.Tensor) -> torch.Tensor:
         """:meth:`SegmentationNet.forward`, step for step, on the fused convolutions."""
         plan = self._plan
-        skips = [_run(plan["stem"], x)]
-        for steps in plan["down"]:
-            skips.append(_run(steps, skips[-1]))
+        skips = self.encode(x, stages=len(plan["down"]))
         y = skips.pop()
         for steps in plan["context"]:
             y = y + _run(steps, y)

@@ -2,7 +2,8 @@
 
 Per class, 3D connected components of the voxel map are instances
 (:mod:`~mass_rl.rearrange.instances`); the Hungarian algorithm pairs them
-across the two maps on appearance (:mod:`~mass_rl.rearrange.matching`);
+across the two maps on appearance (:mod:`~mass_rl.rearrange.matching`: mean colour,
+or image features, :mod:`~mass_rl.rearrange.features`);
 pairs that moved, and openables whose voxels show a changed openness
 (:mod:`~mass_rl.rearrange.openness`), both backed by what one map saw of
 the other's voxels (:mod:`~mass_rl.rearrange.evidence`), are the disagreements
@@ -21,6 +22,7 @@ from mass_rl.rearrange.disagreement import (
     MapDisagreementDetector,
 )
 from mass_rl.rearrange.evidence import contradicted_voxels
+from mass_rl.rearrange.features import FeatureDistance, FeatureMemory, SegmenterFeatures
 from mass_rl.rearrange.instances import (
     DEFAULT_CLASSES,
     Instance,
@@ -51,6 +53,8 @@ __all__ = [
     "Disagreement",
     "DisagreementKind",
     "DisagreementScorer",
+    "FeatureDistance",
+    "FeatureMemory",
     "GroundTruthChange",
     "GroundTruthOpenable",
     "Instance",
@@ -64,6 +68,7 @@ __all__ = [
     "OpennessRule",
     "RearrangementOutcome",
     "RearrangementPolicy",
+    "SegmenterFeatures",
     "Unmatched",
     "UnmatchedReason",
     "contradicted_voxels",

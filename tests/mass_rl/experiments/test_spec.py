@@ -7,7 +7,7 @@ import pytest
 from envs.cli import ConfigError
 from mass_rl.experiments import Experiment, Row, experiment_names, load_experiment
 
-SHIPPED = {"leaderboard", "ablation", "threshold", "budget", "failures"}
+SHIPPED = {"leaderboard", "ablation", "threshold", "budget", "failures", "feature_matching"}
 
 
 def test_the_shipped_experiments_load():
@@ -26,6 +26,13 @@ def test_the_shipped_experiments_load():
     assert threshold.metrics == ("num_newly_misplaced", "prop_fixed_strict", "success")
     assert [row.value for row in load_experiment("budget").rows] == [1, 3, 5, 10, 15]
     assert all(m.startswith("failure_") for m in load_experiment("failures").metrics[1:])
+    features = load_experiment("feature_matching")
+    assert ["+agent.matching=features" in row.overrides for row in features.rows] == [
+        False,
+        True,
+        False,
+        True,
+    ]
 
 
 def test_an_unknown_experiment_lists_the_valid_ones():
