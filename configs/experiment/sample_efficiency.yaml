@@ -21,3 +21,9 @@ options:
   # The MaSS side before behaviour cloning: the learned segmenter alone (its training
   # images), with frontier search, which learns nothing (README's search table).
   segmenter_eval: outputs/eval/val100_learned_frontier
+  # BC's learning curve: behaviour cloning on the first maps of the shipped run's dataset
+  # (python train.py algo=bc algo.maps=MAPS algo.val_episodes=0 output_dir=DIR, DIR/dataset
+  # linked to outputs/train/bc/dataset), each evaluated into DIR/eval_val.
+  bc_prefixes:
+    1500: outputs/train/bc_m1500
+    3000: outputs/train/bc_m3000

@@ -11,9 +11,10 @@ episodes of each evaluation:
   validation points during training (``curve.jsonl``) and every side's final score;
 - the fraction of each baseline's budget at which the MaSS side passes its final
   ``prop_fixed_strict`` (``budget_comparison.crossing_fraction``: an upper bound, as
-  the MaSS side is measured at two points only: the learned segmenter alone, with
-  frontier search, which learns nothing, at the segmenter's training images; and the
-  whole method, segmenter plus behaviour cloning, at its whole budget).
+  the MaSS side is measured at a few points only: the learned segmenter alone, with
+  frontier search, which learns nothing, at the segmenter's training images; behaviour
+  cloning on the first maps of its dataset (``bc_prefixes``); and the whole method,
+  segmenter plus behaviour cloning, at its whole budget).
 
 A side whose training run or evaluation is missing (or holds fewer than N episodes) is
 named with the command that makes it. Its options (``options:``): ``runs`` (default
@@ -21,7 +22,10 @@ named with the command that makes it. Its options (``options:``): ``runs`` (defa
 ``--multiple``), ``methods`` (its baselines), ``mass_eval`` (the MaSS side's
 evaluation, its ``--mass-eval``; default ``runs/eval_mass``), ``segmenter_eval``
 (the segmenter-only point: ``agent=mass perception=learned search=frontier``; default
-``runs/eval_mass_frontier``) and ``random_eval`` (default ``runs/eval_random``).
+``runs/eval_mass_frontier``), ``random_eval`` (default ``runs/eval_random``) and
+``bc_prefixes`` (BC's learning curve: maps -> the run directory of ``train.py
+algo=bc algo.maps=MAPS``, whose ``metrics.json`` gives its ``sim_steps_total`` and
+whose ``eval_val`` holds its val evaluation).
 """
 
 from __future__ import annotations
@@ -77,6 +81,7 @@ class Side:
         summary: its summary of the first N episodes (``None`` while missing).
         fraction: a baseline's: the fraction of its steps at which the MaSS
             side passes its final score (``None``: it does not, or unknown).
+        mass: whether it is a point of the MaSS side's curve.
     """
 
     label: str
@@ -86,6 +91,7 @@ class Side:
     missing: str | None = None
     summary: dict[str, Any] | None = None
     fraction: float | None = None
+    mass: bool = False
 
 
 def _first_records(directory: Path, ids: Sequence[str]) -> list[dict[str, Any]]:
@@ -142,14 +148,19 @@ def comparison_sides(
     mass_eval = Path(options.get("mass_eval") or runs / "eval_mass")
     segmenter_eval = Path(options.get("segmenter_eval") or runs / "eval_mass_frontier")
     sides = [
-        Side(_MASS, int(budget["sim_steps_total"]), mass_eval),
-        Side(_SEGMENTER, int(budget["segmenter_sim_steps"]), segmenter_eval),
+        Side(_MASS, int(budget["sim_steps_total"]), mass_eval, mass=True),
+        Side(_SEGMENTER, int(budget["segmenter_sim_steps"]), segmenter_eval, mass=True),
     ]
     overrides = {
         _MASS: comparison.FIXED_ROWS["mass"],
         _SEGMENTER: _SEGMENTER_ROW,
         "random": comparison.FIXED_ROWS["random"],
     }
+    for maps, directory in sorted(options.get("bc_prefixes", {}).items()):
+        side = _bc_prefix_side(int(maps), Path(directory))
+        overrides[side.label] = [*_SEGMENTER_ROW[:2], "search=learned",
+                                 f"search.checkpoint={directory}/search.pt"]  # fmt: skip
+        sides.append(side)
     train = f"python benchmarks/budget_comparison.py --multiple {multiple:g} --episodes {n}"
     for method in methods:
         run = runs / tag / method
@@ -177,14 +188,30 @@ def comparison_sides(
         side.summary = summarize(records, metrics)
     mass_curve = [
         (side.steps, side.summary["metrics"][_SCORE]["mean"])
-        for side in sides[:2]
-        if side.summary is not None
+        for side in sides
+        if side.mass and side.summary is not None
     ]
-    for side in sides[2:-1]:
+    for side in sides:
+        if side.mass or side.label == "random":
+            continue
         theirs = side.summary["metrics"][_SCORE]["mean"] if side.summary else None
         if mass_curve and theirs is not None and side.steps:
             side.fraction = comparison.crossing_fraction(mass_curve, theirs, side.steps)
     return sides
+
+
+def _bc_prefix_side(maps: int, run: Path) -> Side:
+    """A point of BC's learning curve: ``train.py algo=bc algo.maps=maps`` in ``run``."""
+    side = Side(f"MaSS, BC on its first {maps:,} maps", None, run / "eval_val", mass=True)
+    if (run / "metrics.json").is_file():
+        side.steps = int(json.loads((run / "metrics.json").read_text())["sim_steps_total"])
+    else:
+        side.missing = (
+            f"its training run `{run}/metrics.json` (`python train.py algo=bc algo.maps={maps} "
+            f"algo.val_episodes=0 output_dir={run}`; it collects its own maps unless "
+            f"`{run}/dataset` links to the full run's: collection is deterministic per episode)"
+        )
+    return side
 
 
 def analyse(context: AnalysisContext) -> AnalysisReport:
@@ -227,9 +254,9 @@ def analyse(context: AnalysisContext) -> AnalysisReport:
         f"nothing is trained or evaluated here): the first {n} {SPLIT} episodes of each "
         "side's evaluation, mean ± 68% CI. The last column: the fraction of a baseline's "
         f"simulator steps at which the MaSS side passes its final {_SCORE}, at most (the "
-        "MaSS side is measured at two points: the learned segmenter alone, with frontier "
-        "search, at the segmenter's training images, and the whole method at its whole "
-        "budget).",
+        "MaSS side is measured at a few points: the learned segmenter alone, with frontier "
+        "search, at the segmenter's training images, behaviour cloning on the first maps "
+        "of its dataset, and the whole method at its whole budget).",
         "\n".join(lines),
     ]
     if missing:
@@ -238,7 +265,7 @@ def analyse(context: AnalysisContext) -> AnalysisReport:
 
 
 def _fraction(side: Side) -> str:
-    if side.label in (_MASS, _SEGMENTER, "random"):
+    if side.mass or side.label == "random":
         return ""
     if side.fraction is None:
         return "does not pass"
@@ -289,11 +316,9 @@ def _plot(path: Path, sides: Sequence[Side], episodes: int) -> None:
             label=f"{side.label} ({episodes} val episodes{passes})",
         )  # fmt: skip
     mass = sorted(
-        (side.steps, side.summary["metrics"][_SCORE]["mean"])
-        for side in sides
-        if side.label in (_MASS, _SEGMENTER)
+        (side.steps, side.summary["metrics"][_SCORE]["mean"]) for side in sides if side.mass
     )
-    if len(mass) > 1:  # the MaSS side's curve: segmenter alone, then with BC search
+    if len(mass) > 1:  # the MaSS side's curve: segmenter alone, BC on more and more maps
         ax.plot(*zip(*mass, strict=True), "-", color="grey", alpha=0.5, zorder=0)
     ax.set_xlim(0, 1.08 * most if most else 1)
     ax.set_xlabel("simulator steps spent on training")

@@ -53,6 +53,8 @@ def _runs(tmp_path: Path) -> Path:
     for method, steps in (("ppo", 93388), ("ppo_search", 93000)):
         (runs / "x1" / method).mkdir(parents=True)
         (runs / "x1" / method / "metrics.json").write_text(json.dumps({"sim_steps": steps}))
+    _evaluation(runs / "bc_m1500" / "eval_val", 0.3)  # BC on the dataset's first maps
+    (runs / "bc_m1500" / "metrics.json").write_text(json.dumps({"sim_steps_total": 31996}))
     curve = [{"sim_steps": 40000, "val_prop_fixed_strict": 0.02}, {"sim_steps": 93388}]
     (runs / "x1" / "ppo" / "curve.jsonl").write_text("".join(json.dumps(r) + "\n" for r in curve))
     return runs
@@ -71,6 +73,7 @@ def test_the_comparison_as_an_experiment(tmp_path, where):
             "runs": str(runs),
             "mass_eval": str(runs / "mass"),
             "segmenter_eval": str(runs / "mass_frontier"),
+            "bc_prefixes": {3000: str(runs / "bc_m3000"), 1500: str(runs / "bc_m1500")},
         },
     )
     evaluated = []
@@ -87,9 +90,11 @@ def test_the_comparison_as_an_experiment(tmp_path, where):
     assert list(rows) == [
         "MaSS (learned segmenter + BC search)",
         "MaSS w/o semantic search (learned segmenter only)",
+        "MaSS, BC on its first 1,500 maps",
         "ppo",
         "random",
     ]
+    assert rows["MaSS, BC on its first 1,500 maps"]["sim_steps"] == "31996"
     # The MaSS side's first point above PPO's final score: the segmenter's 10,500 steps.
     assert rows["ppo"]["mass_passes_at_fraction"] == str(10500 / 93388)
     assert float(rows["MaSS (learned segmenter + BC search)"]["prop_fixed_strict"]) == (
@@ -104,6 +109,8 @@ def test_the_comparison_as_an_experiment(tmp_path, where):
         in text
     )
     assert "ppo_search: needs 20 val episodes in" in text and "(it has 12)" in text
+    assert "MaSS, BC on its first 3,000 maps: needs its training run" in text
+    assert "python train.py algo=bc algo.maps=3000 algo.val_episodes=0 output_dir=" in text
     assert (
         "python evaluate.py agent=mass perception=learned search=learned search.checkpoint=" in text
     )
