@@ -33,7 +33,8 @@ figures: false
 # Film each episode into output_dir/videos/<episode>.mp4: RGB and depth, and for agent=mass
 # the map as it grows (a frame per step; about doubles an episode's time).
 video: false
-# experiment=NAME's episodes per split: small 20, medium 200, full all (docs/experiments.md).
+# experiment=NAME's episodes per split: small 20, medium 200, full all, or a number N
+# (docs/experiments.md).
 scale: small
 # torch threads per op (1: agents run many small ops, more threads only thrash).
 threads: 1
@@ -74,8 +75,10 @@ hydra:
       The paper's experiments (results/NAME/, docs/RESULTS.md; cached under outputs/cache/):
         experiment=NAME scale=small|medium|full [overrides of every row]
           leaderboard (Table 1), ablation (Table 2), threshold (Figure 3),
-          budget (Figure 4), failures (Appendix G), tuning (split=tune: where the
-          tuned settings come from); scale: 20, 100 or all episodes per split
+          budget (Figure 4), failures (Appendix G), breakdown (Appendix A, B),
+          feature_matching (Appendix H), sample_efficiency, tuning (split=tune:
+          where the tuned settings come from); scale: 20, 200 or all episodes per
+          split, or scale=N episodes
 
       See README.md ("Evaluate an agent") and docs/experiments.md.
   job:

@@ -37,6 +37,7 @@ __all__ = [
     "Evaluation",
     "ExperimentResult",
     "plan_experiment",
+    "scale_episodes",
     "run_experiment",
 ]
 
@@ -49,6 +50,26 @@ RESULTS_FILE = Path("docs/RESULTS.md")
 #: ``evaluate_fn(cfg) -> summary``: evaluates a composed config (``evaluate.run``'s form).
 EvaluateFn = Callable[[DictConfig], Mapping[str, Any]]
 _log = logging.getLogger(__name__)
+
+
+def scale_episodes(scale: str | int) -> int | None:
+    """Episodes per split of a scale: a :data:`SCALES` name or a positive count.
+
+    Raises:
+        ConfigError: for anything else, with the valid scales.
+
+    Examples:
+        >>> scale_episodes("medium"), scale_episodes("100"), scale_episodes("full")
+        (200, 100, None)
+    """
+    if scale in SCALES:
+        return SCALES[scale]
+    if str(scale).isdigit() and int(scale) > 0:
+        return int(scale)
+    raise ConfigError(
+        f"unknown scale {scale!r}; valid scales: {', '.join(SCALES)}, or a positive number "
+        "of episodes per split"
+    )
 
 
 @dataclass(frozen=True)
@@ -108,7 +129,7 @@ def plan_experiment(
 
     Args:
         experiment: the experiment.
-        scale: keyword-only; a :data:`SCALES` name.
+        scale: keyword-only; a :data:`SCALES` name or a number of episodes per split.
         overrides: keyword-only; ``evaluate.py`` overrides of every row, after
             the row's own (e.g. ``launcher.workers=2``).
         splits: keyword-only; a subset of the experiment's splits (default all).
@@ -123,8 +144,7 @@ def plan_experiment(
         ConfigError: for an unknown scale or split, a row whose overrides do
             not compose (named), or no row left to run.
     """
-    if scale not in SCALES:
-        raise ConfigError(f"unknown scale {scale!r}; valid scales: {', '.join(SCALES)}")
+    scale_episodes(scale)  # checks it
     evaluate = _evaluate_module()
     for split in experiment.splits:
         if split not in evaluate.SPLIT_CHOICES:
@@ -174,8 +194,9 @@ def run_experiment(
 
     Args:
         experiment: its name (``config_dir/<name>.yaml``) or the experiment itself.
-        scale: keyword-only; ``small`` (20 episodes per split), ``medium`` (200)
-            or ``full`` (the whole split); never more than a split has.
+        scale: keyword-only; ``small`` (20 episodes per split), ``medium`` (200),
+            ``full`` (the whole split) or a number of episodes per split
+            (``"100"``); never more than a split has.
         overrides: keyword-only; ``evaluate.py`` overrides of every row, after
             the row's own (they enter the cache key like any other).
         splits: keyword-only; a subset of the experiment's splits (default all).
@@ -234,7 +255,7 @@ def run_experiment(
         context = AnalysisContext(
             experiment,
             scale,
-            SCALES[scale],
+            scale_episodes(scale),
             tuple(
                 RowRecords(
                     e.row,
@@ -288,7 +309,7 @@ def _on_split(
     # evaluate.py's own task list: the split (or split=custom's set), then env's subset.
     keys = evaluate.task_keys(cfg, _split_tasks())
     available = len(keys)
-    cfg = OmegaConf.merge(cfg, {"episodes": min(SCALES[scale] or available, available)})
+    cfg = OmegaConf.merge(cfg, {"episodes": min(scale_episodes(scale) or available, available)})
     cfg.output_dir = str(configuration_dir(cache_dir, cfg))
     evaluate.validate_config(cfg, available)
     return cfg, tuple(key.id for key in keys[: cfg.episodes])

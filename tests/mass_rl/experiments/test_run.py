@@ -51,6 +51,11 @@ def test_another_override_or_a_larger_scale(fake_evaluate, where):
     assert set(first.summaries) == {(label, "val") for label in first.experiment.labels}
 
 
+def test_a_scale_may_be_a_number_of_episodes(fake_evaluate, where):
+    result = _run("ablation", fake_evaluate, where, splits=["val"], scale="7")
+    assert {s["episodes"] for s in result.summaries.values()} == {7}
+
+
 def test_a_scale_never_asks_more_than_the_split_has(fake_evaluate, where):
     # env=easy keeps 25 val tasks: medium (200) and full both run those 25.
     for scale in ("medium", "full"):
@@ -162,6 +167,7 @@ def test_a_progress_line_per_configuration(fake_evaluate, where, caplog):
     [
         ("nope", {}, r"unknown experiment 'nope'; valid experiments: ablation, breakdown, "),
         ("ablation", {"scale": "huge"}, r"unknown scale 'huge'; valid scales: small, medium, "),
+        ("ablation", {"scale": "0"}, r"unknown scale '0'; .* or a positive number of episodes"),
         ("ablation", {"splits": ["train"]}, r"split 'train' is not one of its splits"),
         (Experiment("bad", [Row("typo", ["search=learnd"])], ["val"], ["success"]), {},
          r"experiment 'bad': row 'typo' does not compose: .*search/learnd"),
