@@ -92,6 +92,7 @@ LAUNCHERS: tuple[str, ...] = ("local", "ray")
 #: ``+agent.matching=``: how agent=mass pairs instances across its maps (see ``_matching``).
 MATCHINGS: tuple[str, ...] = ("color", "features")
 DEFAULT_FEATURE_CHECKPOINT = "checkpoints/segmenter.pt"
+DEFAULT_FEATURE_MAX_COST = 0.5  # the colour gate's value, set before any run
 AUTO_WORKERS = "auto"  # launcher.workers=auto: one worker process per core
 
 
@@ -263,7 +264,8 @@ def _matching(agent_cfg: DictConfig) -> tuple[Any, Any]:
     """The feature memory and instance matcher of ``+agent.matching`` (default mean colour).
 
     ``+agent.matching=features`` matches instances on the shipped segmenter's image
-    features (paper Appendix H; ``+agent.feature_checkpoint=`` another segmenter's).
+    features (paper Appendix H; ``+agent.feature_checkpoint=`` another segmenter's;
+    ``+agent.feature_max_cost=`` the matcher's gate in cosine distance, ``null``: none).
     The option is absent from configs/agent/mass.yaml so that the cache keys of every
     colour-matching configuration stay as they were.
     """
@@ -273,7 +275,9 @@ def _matching(agent_cfg: DictConfig) -> tuple[Any, Any]:
         return None, None
     checkpoint = str(agent_cfg.get("feature_checkpoint", DEFAULT_FEATURE_CHECKPOINT))
     memory = FeatureMemory(encoder=_feature_encoder(checkpoint))
-    return memory, InstanceMatcher(cost=FeatureDistance(memory))
+    gate = agent_cfg.get("feature_max_cost", DEFAULT_FEATURE_MAX_COST)
+    matcher = InstanceMatcher(cost=FeatureDistance(memory), max_cost=gate)
+    return memory, matcher
 
 
 def _score_mass(agent: Any, task: Any, sim: Any = None) -> dict[str, Any]:
@@ -466,6 +470,12 @@ def _validate_matching(agent: DictConfig) -> None:
     matching = agent.get("matching", "color")
     if matching not in MATCHINGS:
         raise ConfigError(f"agent.matching must be one of {', '.join(MATCHINGS)}, got {matching!r}")
+    gate = agent.get("feature_max_cost", DEFAULT_FEATURE_MAX_COST)
+    if gate is not None and (isinstance(gate, bool) or not isinstance(gate, int | float)
+                             or not 0 <= gate < float("inf")):  # fmt: skip
+        raise ConfigError(
+            f"agent.feature_max_cost must be a cosine distance >= 0 or null (no gate), got {gate!r}"
+        )
     checkpoint = Path(str(agent.get("feature_checkpoint", DEFAULT_FEATURE_CHECKPOINT)))
     if matching == "features" and not checkpoint.is_file():
         raise ConfigError(

@@ -106,6 +106,10 @@ def test_validate_config_rejects(override, match):
             ["+agent.matching=features", "+agent.feature_checkpoint=nowhere.pt"],
             r"agent.feature_checkpoint 'nowhere.pt' is not a file",
         ),
+        (
+            ["+agent.matching=features", "+agent.feature_max_cost=-1"],
+            r"agent.feature_max_cost must be a cosine distance >= 0 or null \(no gate\), got -1",
+        ),
     ],
 )
 def test_validate_config_rejects_a_bad_matching(overrides, match):
@@ -121,6 +125,9 @@ def test_feature_matching_builds_a_feature_memory_and_its_matcher():
     validate_config(cfg, available=3)
     memory, matcher = evaluate._matching(cfg.agent)
     assert isinstance(matcher.cost, FeatureDistance) and matcher.cost.memory is memory
+    assert matcher.max_cost == 0.5
+    ungated = _compose(["agent=mass", "+agent.matching=features", "+agent.feature_max_cost=null"])
+    assert evaluate._matching(ungated.agent)[1].max_cost is None
     assert evaluate._matching(_compose(["agent=mass"]).agent) == (None, None)
 
 

@@ -12,7 +12,7 @@ description: >-
   row. A setting is changed from its default only where a row beats the defaults' row on
   prop_fixed_strict by more than the two rows' 68% CIs together.
 splits: [tune]
-metrics: [prop_fixed_strict, success, num_newly_misplaced, disagreement_precision]
+metrics: [prop_fixed_strict, success, num_newly_misplaced, disagreement_precision, disagreement_recall]
 overrides: [agent=mass, perception=learned, search=learned]
 rows:
   - label: defaults
@@ -21,3 +21,8 @@ rows:
   - {label: min instance voxels 1, overrides: [perception.min_instance_voxels=1]}
   - {label: min instance voxels 4, overrides: [perception.min_instance_voxels=4]}
   - {label: search argmax, overrides: [search.argmax=true]}
+  # experiment=feature_matching's gate (0.5 in cosine distance, the colour gate's value)
+  # against none: the option's own setting, chosen here like the others.
+  - {label: feature matching gate 0.5, overrides: [+agent.matching=features]}
+  - label: feature matching no gate
+    overrides: [+agent.matching=features, +agent.feature_max_cost=null]
