@@ -9,11 +9,15 @@ then every row is evaluated on the same first ``--episodes`` val episodes
 search=learned``) and ``agent=random``. Every step is a subprocess that resumes: rerun
 the command after a crash, or with ``--multiple 10`` on a bigger machine.
 
-Prints one JSON line per row (``{"bench": "budget_comparison", "name": row, ...}``) and
-writes ``--out``/``budget_comparison.{md,csv,png}``: the table (simulator steps,
-``prop_fixed_strict``, ``success``, ``energy_prop``, mean ± 68% CI) and the figure (val
-``prop_fixed_strict`` against simulator steps: each baseline's validation points during
-training and every row's final score).
+The report is ``experiment=sample_efficiency``'s analysis
+(:mod:`mass_rl.experiments.sample_efficiency`) over these runs: one JSON line per side
+(``{"bench": "budget_comparison", "side": ..., "sim_steps": ..., ...}``, with
+``mass_passes_at_fraction``: the fraction of a baseline's steps at which the MaSS side
+passes its final ``prop_fixed_strict``, at most) and
+``--out``/``budget_comparison/budget_comparison.{md,csv,png}``: the table (simulator
+steps, ``prop_fixed_strict``, ``success``, ``energy_prop``, mean ± 68% CI) and the figure
+(val ``prop_fixed_strict`` against simulator steps). The MaSS side has two points: the
+learned segmenter alone (frontier search, its training images) and the whole method.
 
 Usage::
 
@@ -32,6 +36,7 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+NAME = "budget_comparison"
 METRICS = ("prop_fixed_strict", "success", "energy_prop")
 #: The baselines and how each is trained and evaluated (``{out}``: its training run).
 PPO_EVAL = ["agent=ppo", "agent.checkpoint={out}/policy.pt", "env.width=64", "env.height=64"]
@@ -51,6 +56,8 @@ METHODS = {
 }
 FIXED_ROWS = {
     "mass": ["agent=mass", "perception=learned", "search=learned"],
+    # The MaSS side before behaviour cloning: the learned segmenter alone, frontier search.
+    "segmenter": ["agent=mass", "perception=learned", "search=frontier"],
     "random": ["agent=random", "env.width=64", "env.height=64"],  # blind: any image size
 }
 
@@ -95,95 +102,74 @@ def _run(args: list[str], log: Path) -> None:
         raise SystemExit(f"budget_comparison: {args[0]} failed (exit {code}); see {log}")
 
 
-def _summary(directory: Path, episodes: int) -> dict:
-    path = directory / "summary.json"
-    summary = json.loads(path.read_text()) if path.is_file() else {"episodes": 0}
-    if summary["episodes"] != episodes:
-        raise SystemExit(
-            f"budget_comparison: {path} holds {summary['episodes']} episodes, not {episodes}"
-        )
-    return summary
-
-
-def _evaluate(overrides: list[str], out: Path, episodes: int, run: bool) -> dict:
-    if run and _episodes(out) != episodes:  # missing or partial: evaluate.py resumes it
-        args = ["evaluate.py", *overrides, "split=val", f"episodes={episodes}", f"output_dir={out}"]
-        _run(args, out.with_suffix(".log"))
-    return _summary(out, episodes)
-
-
-def _episodes(out: Path) -> int:
+def _evaluate(overrides: list[str], out: Path, episodes: int) -> None:
+    """Evaluate a row on the first ``episodes`` val episodes (evaluate.py resumes a partial one)."""
     path = out / "summary.json"
-    return json.loads(path.read_text())["episodes"] if path.is_file() else 0
+    if path.is_file() and json.loads(path.read_text())["episodes"] >= episodes:
+        return
+    args = ["evaluate.py", *overrides, "split=val", f"episodes={episodes}", f"output_dir={out}"]
+    _run(args, out.with_suffix(".log"))
 
 
-def _row(name: str, sim_steps: int | None, summary: dict) -> dict:
-    row = {"name": name, "sim_steps": sim_steps, "episodes": summary["episodes"]}
-    for metric in METRICS:
-        row[metric] = summary["metrics"][metric]["mean"]
-        row[f"{metric}_ci68"] = summary["metrics"][metric]["ci68"]
-    return row
-
-
-def _write_table(rows: list[dict], out: Path, *, budget: int, multiple: float) -> None:
-    with (out / "budget_comparison.csv").open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=list(rows[0]))
-        writer.writeheader()
-        writer.writerows(rows)
-    lines = [
-        f"Val, first {rows[0]['episodes']} episodes (the same for every row); MaSS budget "
-        f"{budget:,} simulator steps, baselines trained with {multiple:g}x that; mean ± 68% CI.",
-        "",
-        "| row | simulator steps | prop_fixed_strict | success | energy_prop |",
-        "|---|---|---|---|---|",
-    ]
-    for row in rows:
-        steps = "-" if row["sim_steps"] is None else f"{row['sim_steps']:,}"
-        cells = [f"{row[m]:.3f} ± {row[m + '_ci68']:.3f}" for m in METRICS]
-        lines.append(f"| {row['name']} | {steps} | " + " | ".join(cells) + " |")
-    (out / "budget_comparison.md").write_text("\n".join(lines) + "\n")
-
-
-def _plot(rows: list[dict], curves: dict[str, list[dict]], out: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(7, 4.2))
-    for name, curve in curves.items():
-        points = [
-            (r["sim_steps"], r["val_prop_fixed_strict"])
-            for r in curve
-            if "val_prop_fixed_strict" in r
-        ]
-        if points:
-            ax.plot(
-                *zip(*points, strict=True),
-                ".--",
-                alpha=0.6,
-                label=f"{name} (training val, few episodes)",
+def _train_and_evaluate(args: argparse.Namespace, methods: list[str], budget: int) -> dict:
+    """Run whatever is missing; return the analysis options that name every run."""
+    runs = ROOT / args.runs
+    tag = f"x{args.multiple:g}"
+    options = {
+        "runs": str(runs),
+        "multiple": args.multiple,
+        "methods": methods,
+        "mass_eval": str(Path(args.mass_eval) if args.mass_eval else runs / "eval_mass"),
+        "segmenter_eval": str(
+            Path(args.segmenter_eval) if args.segmenter_eval else runs / "eval_mass_frontier"
+        ),
+        "random_eval": str(runs / "eval_random"),
+    }
+    if args.report_only:
+        return options
+    _evaluate(FIXED_ROWS["mass"], Path(options["mass_eval"]), args.episodes)
+    _evaluate(FIXED_ROWS["segmenter"], Path(options["segmenter_eval"]), args.episodes)
+    for method in methods:
+        out = runs / tag / method
+        if not (out / "metrics.json").is_file():
+            steps = int(round(budget * args.multiple))
+            train = ["train.py", *METHODS[method]["train"], f"budget.sim_steps={steps}"]
+            _run(
+                [*train, "algo.val_episodes=10", f"output_dir={out}"], runs / f"{tag}_{method}.log"
             )
-    for row in rows:
-        if row["sim_steps"] is None:
-            ax.axhline(
-                row["prop_fixed_strict"], color="grey", ls=":", label=f"{row['name']} (no training)"
-            )
-            continue
-        ax.errorbar(
-            row["sim_steps"], row["prop_fixed_strict"], yerr=row["prop_fixed_strict_ci68"],
-            fmt="o", capsize=4, label=f"{row['name']} ({row['episodes']} val episodes)",
-        )  # fmt: skip
-    most = max((row["sim_steps"] or 0) for row in rows)
-    ax.set_xlim(0, 1.08 * most)  # the whole budget axis, from nothing spent
-    ax.set_xlabel("simulator steps spent on training")
-    ax.set_ylabel("val prop_fixed_strict")
-    ax.set_ylim(bottom=0)
-    ax.legend(fontsize=7)
-    ax.set_title("Sample efficiency: MaSS (segmenter + BC search) against PPO", fontsize=9)
-    fig.tight_layout()
-    fig.savefig(out / "budget_comparison.png", dpi=120)
-    plt.close(fig)
+        overrides = [o.format(out=out) for o in METHODS[method]["eval"]]
+        _evaluate(overrides, runs / tag / f"eval_{method}", args.episodes)
+    _evaluate(FIXED_ROWS["random"], Path(options["random_eval"]), args.episodes)
+    return options
+
+
+def _report(args: argparse.Namespace, options: dict) -> None:
+    """The table, plot and crossing fractions: ``experiment=sample_efficiency``'s analysis."""
+    from mass_rl.experiments import Experiment, run_experiment
+
+    # The analysis composes evaluate.py's config: a script at the repository root.
+    if str(ROOT) not in sys.path:
+        sys.path.insert(0, str(ROOT))
+    experiment = Experiment(
+        NAME, [], ["val"], list(METRICS), title="The equal-budget comparison",
+        analysis="sample_efficiency", options=options,
+    )  # fmt: skip
+    out = ROOT / args.out
+    run_experiment(experiment, scale=str(args.episodes), results_dir=out, results_file=None)
+    with open(out / NAME / f"{NAME}.csv", newline="") as handle:
+        for row in csv.DictReader(handle):
+            values = {key: _number(value) for key, value in row.items()}
+            print(json.dumps({"bench": NAME, "multiple": args.multiple, **values}), flush=True)
+
+
+def _number(text: str) -> str | float | None:
+    """A CSV cell as JSON wants it: a number, ``None`` for an empty cell, or the text."""
+    if text == "":
+        return None
+    try:
+        return float(text)
+    except ValueError:
+        return text
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -204,6 +190,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument(
         "--mass-eval", default=None, help="an existing evaluation of the MaSS row to reuse"
     )
+    parser.add_argument(
+        "--segmenter-eval",
+        default=None,
+        help="an existing evaluation of the segmenter-only row (frontier search) to reuse",
+    )
     parser.add_argument("--out", default="docs/results", help="where the table and figure go")
     parser.add_argument(
         "--report-only", action="store_true", help="run nothing; report what exists"
@@ -214,68 +205,9 @@ def main(argv: list[str] | None = None) -> None:
     if unknown or args.multiple <= 0 or args.episodes < 1:
         valid = ", ".join(METHODS)
         parser.error(f"unknown methods {unknown} (valid: {valid}) or a bad --multiple/--episodes")
-    run = not args.report_only
     search_metrics = json.loads((ROOT / "checkpoints" / "search_metrics.json").read_text())
-    budget = int(search_metrics["sim_steps_total"])
-    steps = int(round(budget * args.multiple))
-    runs = ROOT / args.runs
-    tag = f"x{args.multiple:g}"
-    rows, curves = [], {}
-    mass_dir = Path(args.mass_eval) if args.mass_eval else runs / "eval_mass"
-    rows.append(
-        _row(
-            "MaSS (learned segmenter + BC search)",
-            budget,
-            _evaluate(FIXED_ROWS["mass"], mass_dir, args.episodes, run),
-        )
-    )
-    for method in methods:
-        out = runs / tag / method
-        if run and not (out / "metrics.json").is_file():
-            train = [
-                "train.py",
-                *METHODS[method]["train"],
-                f"budget.sim_steps={steps}",
-                "algo.val_episodes=10",
-            ]
-            _run([*train, f"output_dir={out}"], runs / f"{tag}_{method}.log")
-        used = json.loads((out / "metrics.json").read_text())["sim_steps"]
-        overrides = [o.format(out=out) for o in METHODS[method]["eval"]]
-        rows.append(
-            _row(
-                method,
-                used,
-                _evaluate(overrides, runs / tag / f"eval_{method}", args.episodes, run),
-            )
-        )
-        curve = out / "curve.jsonl"
-        curves[method] = (
-            [json.loads(line) for line in curve.read_text().splitlines()] if curve.is_file() else []
-        )
-    rows.append(
-        _row(
-            "random",
-            None,
-            _evaluate(FIXED_ROWS["random"], runs / "eval_random", args.episodes, run),
-        )
-    )
-    target = ROOT / args.out
-    target.mkdir(parents=True, exist_ok=True)
-    _write_table(rows, target, budget=budget, multiple=args.multiple)
-    _plot(rows, curves, target)
-    for row in rows:
-        print(
-            json.dumps({"bench": "budget_comparison", "multiple": args.multiple, **row}), flush=True
-        )
-    for row in rows[1:-1]:
-        # MaSS has one point (its whole budget): it passes a baseline's final score at a
-        # fraction of at most budget / (the baseline's steps), if it passes it at all.
-        mass = [(budget, rows[0]["prop_fixed_strict"])]
-        fraction = crossing_fraction(mass, row["prop_fixed_strict"], row["sim_steps"])
-        fraction = None if fraction is None else round(fraction, 4)
-        name = f"mass_passes_{row['name']}_at_fraction"
-        line = {"bench": "budget_comparison", "name": name, "value": fraction, "unit": "at most"}
-        print(json.dumps(line), flush=True)
+    options = _train_and_evaluate(args, methods, int(search_metrics["sim_steps_total"]))
+    _report(args, options)
 
 
 if __name__ == "__main__":

@@ -53,7 +53,6 @@ SPLIT = "val"
 _SCORE = "prop_fixed_strict"
 _MASS = "MaSS (learned segmenter + BC search)"
 _SEGMENTER = "MaSS w/o semantic search (learned segmenter only)"
-_SEGMENTER_ROW = ["agent=mass", "perception=learned", "search=frontier"]
 
 
 @cache
@@ -153,12 +152,12 @@ def comparison_sides(
     ]
     overrides = {
         _MASS: comparison.FIXED_ROWS["mass"],
-        _SEGMENTER: _SEGMENTER_ROW,
+        _SEGMENTER: comparison.FIXED_ROWS["segmenter"],
         "random": comparison.FIXED_ROWS["random"],
     }
     for maps, directory in sorted(options.get("bc_prefixes", {}).items()):
         side = _bc_prefix_side(int(maps), Path(directory))
-        overrides[side.label] = [*_SEGMENTER_ROW[:2], "search=learned",
+        overrides[side.label] = [*comparison.FIXED_ROWS["mass"],
                                  f"search.checkpoint={directory}/search.pt"]  # fmt: skip
         sides.append(side)
     train = f"python benchmarks/budget_comparison.py --multiple {multiple:g} --episodes {n}"
