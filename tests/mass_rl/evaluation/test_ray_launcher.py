@@ -26,6 +26,15 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
+from launcher_faults import (  # noqa: E402
+    DiesOnce,
+    Refused,
+    always_dies,
+    exit_at_once,
+    refuse,
+    square,
+)
+
 import evaluate  # noqa: E402
 from envs.cli import compose_config  # noqa: E402
 from evaluate import AGENTS, AgentSpec, ConfigError, run  # noqa: E402
@@ -44,47 +53,17 @@ def local_ray():
     ray.shutdown()
 
 
-def _square(x: int) -> int:
-    return x * x
-
-
-class _DiesOnce:
-    """``x -> (x * x, pid)``, but the first actor to get ``item`` exits at once (``marker``)."""
-
-    def __init__(self, item: int, marker: Path):
-        self.item, self.marker = item, marker
-
-    def __call__(self, x: int) -> tuple[int, int]:
-        if x == self.item and not self.marker.exists():
-            self.marker.touch()
-            os._exit(1)
-        return x * x, os.getpid()
-
-
-def _always_dies(x: int) -> int:
-    os.kill(os.getpid(), signal.SIGKILL)
-    return x
-
-
-class _Refused(ValueError):
-    pass
-
-
-def _refuse(x: int) -> int:
-    raise _Refused(f"no {x}")
-
-
 def test_every_result_comes_once():
-    assert sorted(ray_map(_square, range(7), workers=2)) == [x * x for x in range(7)]
-    assert sorted(ray_map(_square, [3, 1], workers=None)) == [1, 9]  # one per CPU: 2
-    assert list(ray_map(_square, [], workers=2)) == []
+    assert sorted(ray_map(square, range(7), workers=2)) == [x * x for x in range(7)]
+    assert sorted(ray_map(square, [3, 1], workers=None)) == [1, 9]  # one per CPU: 2
+    assert list(ray_map(square, [], workers=2)) == []
     with pytest.raises(ValueError, match="workers must be >= 1"):
-        list(ray_map(_square, [1], workers=0))
+        list(ray_map(square, [1], workers=0))
     assert ray.is_initialized(), "the caller's Ray stays open"
 
 
 def test_a_killed_actor_has_its_item_run_again_and_nothing_twice(tmp_path, caplog):
-    results = list(ray_map(_DiesOnce(2, tmp_path / "died"), range(6), workers=2))
+    results = list(ray_map(DiesOnce(2, tmp_path / "died", die=exit_at_once), range(6), workers=2))
     assert (tmp_path / "died").exists(), "an actor's process exited mid-item"
     assert sorted(square for square, _ in results) == [x * x for x in range(6)]  # once each
     assert re.search(r"a Ray worker died \(\w+Error\) running 2; running it again", caplog.text)
@@ -92,13 +71,13 @@ def test_a_killed_actor_has_its_item_run_again_and_nothing_twice(tmp_path, caplo
 
 def test_an_item_that_kills_every_worker_is_an_error():
     with pytest.raises(RuntimeError, match=r"^1 killed 2 Ray workers .*not run again"):
-        list(ray_map(_always_dies, [1], workers=1, retries=1))
+        list(ray_map(always_dies, [1], workers=1, retries=1))
 
 
 def test_an_exception_in_an_actor_is_raised_here_with_its_traceback():
-    with pytest.raises(_Refused, match=r"^no [01]$") as info:
-        list(ray_map(_refuse, [0, 1], workers=2))
-    assert "in _refuse" in str(info.value.__cause__)
+    with pytest.raises(Refused, match=r"^no [01]$") as info:
+        list(ray_map(refuse, [0, 1], workers=2))
+    assert "in refuse" in str(info.value.__cause__)
 
 
 def _compose(*overrides: str) -> Any:
